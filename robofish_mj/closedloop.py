@@ -40,14 +40,15 @@ from typing import Callable
 
 import numpy as np
 
-from . import hydro, native_control
+from . import hydro, native_control, native_loop
 from . import model as fishmodel
 from .control import metrics
 from .control.autopilot import Autopilot, AutopilotConfig, Command, Measurement
+from .control.core import remainder_2pi, ring_mean, ring_push, unwrap_turns
 from .control.paths import Path, get_path
 from .model import NED_FLIP
 from .params import DEFAULT, FishParams, check_range
-from .swim import FishState, check_advanced, check_finite, tail_controls
+from .swim import DivergenceError, FishState, check_advanced, check_finite, tail_controls
 
 __all__ = ["ClosedLoop", "StepResult", "TrackResult", "run_step_test", "run_track", "track_config", "STEP_CHANNELS",
            "speed_to_scale", "beat_average"]
@@ -95,7 +96,7 @@ class AttitudeFilter:
     """
 
     def __init__(self, windows_s=(0.0, 0.0, BEAT_WINDOW), sample_time: float = 0.01) -> None:
-        self._nwin = np.array([max(1, int(round(w / sample_time))) for w in windows_s])
+        self._nwin = np.array([max(1, int(round(w / sample_time))) for w in windows_s], dtype=np.int64)
         self._buf = np.zeros((int(self._nwin.max()), 3))
         self.reset()
 
@@ -107,21 +108,21 @@ class AttitudeFilter:
 
     def __call__(self, euler) -> np.ndarray:
         """Filtered (roll, pitch, yaw) (rad), yaw wrapped to (-pi, pi]; advances the filter."""
-        e = np.array(euler, dtype=float)
-        dy = e[2] - self._yaw_prev
-        self._yaw_turns -= 2 * math.pi * round(dy / (2 * math.pi))
-        self._yaw_prev = e[2]
-        e[2] += self._yaw_turns  # unwrapped
-        n = self._buf.shape[0]
-        self._buf[self._count % n] = e
-        self._count += 1
-        filt = np.empty(3)
-        for j in range(3):
-            k = int(min(self._nwin[j], self._count))
-            idx = (self._count - 1 - np.arange(k)) % n
-            filt[j] = self._buf[idx, j].mean()
-        filt[2] = math.remainder(filt[2], 2 * math.pi)
-        return filt
+        roll, pitch, yaw = (float(x) for x in euler)
+        yaw_c, self._yaw_turns = unwrap_turns(yaw, self._yaw_prev, self._yaw_turns)
+        self._yaw_prev = yaw
+        self._count = ring_push(self._buf, self._count, (roll, pitch, yaw_c))
+        n = self._nwin
+        return np.array([ring_mean(self._buf, self._count, 0, n[0]), ring_mean(self._buf, self._count, 1, n[1]),
+                         remainder_2pi(ring_mean(self._buf, self._count, 2, n[2]))])
+
+    def state(self) -> tuple:
+        """(buffer (n, 3), count, yaw_prev, yaw_turns, windows (3,)): the filter's memory, for the native loop."""
+        return self._buf, self._count, self._yaw_prev, self._yaw_turns, self._nwin
+
+    def restore(self, count: int, yaw_prev: float, yaw_turns: float) -> None:
+        """Take back the memory after the native loop advanced the buffer (in place)."""
+        self._count, self._yaw_prev, self._yaw_turns = int(count), float(yaw_prev), float(yaw_turns)
 
 
 class ClosedLoop:
@@ -241,12 +242,17 @@ class ClosedLoop:
             driver: ``driver(stepper)`` may step the run itself through
                 ``stepper.advance_to(t)`` (e.g. a video writer taking frames);
                 the rest of the run is stepped afterwards.
-            native: None (default) = step whole autopilot periods in C with
-                ``robofish_mj.native_control`` when numba is there (same result,
-                several times faster); False = the per-step Python loop (the reference).
+            native: None or True (default) = the fastest path numba allows: ``"loop"`` where it
+                applies, else ``"block"``; ``"loop"`` = whole stretches of autopilot samples and
+                physics steps in machine code (``robofish_mj.native_loop``: the same laws compiled,
+                ~3x faster than "block"; needs the native hydrodynamics callback); ``"block"`` =
+                Python samples the autopilot, each period's steps run in C
+                (``robofish_mj.native_control``); False = the per-step Python loop (the reference).
+                All give the same result to round-off (tests/test_native.py).
 
         Keys: t (n,), position (n, 3) NED m, euler (n, 3) rad (yaw unwrapped), u (n,) m/s,
-        command (n, 4), ballast (n, 2) m, joint_angles (n, 4) rad; plus wall_time_s.
+        command (n, 4), ballast (n, 2) m, joint_angles (n, 4) rad; plus wall_time_s (s of stepping)
+        and setup_time_s (s to install the callbacks before it: the native ones compile once per process).
         """
         import mujoco
 
@@ -274,29 +280,60 @@ class ClosedLoop:
         nb = int(round(self.config.sample_time / self._dt))  # physics steps per autopilot sample
         # RK4 calls the control callback at its mid-step stages too, where a row index from
         # d.time is ambiguous: it keeps the per-step loop.
+        if native not in (None, True, False, "loop", "block"):
+            raise ValueError(f"native must be None, True, False, 'loop' or 'block', got {native!r}")
         use_block = (native is not False and nb > 1 and abs(nb * self._dt - self.config.sample_time) < 1e-12
                      and record_every % nb == 0 and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
                      and native_control.available())
         acts = self._servo_ids + self._motor_ids
         with hydro.installed(m, self.params) as h, ExitStack() as stack:
-            block = stack.enter_context(native_control.BlockControl(m, d, acts, max_rows=nb)) if use_block else None
+            loop = (_CompiledStretch(self, nb, record_every, acts)
+                    if use_block and native != "block" and h.native and len(acts) <= native_loop.MAX_ACTS else None)
+            if loop is not None and not loop.linear:
+                loop = None
+            if native == "loop" and loop is None:
+                raise ValueError("native='loop' cannot run here: it needs numba, the native hydrodynamics, a sample "
+                                 "time of a whole number (> 1) of physics steps, record_every a multiple of it, an "
+                                 "integrator other than RK4 and a tail drive linear in amplitude scale and bias")
+            block = (stack.enter_context(native_control.BlockControl(m, d, acts, max_rows=nb))
+                     if use_block and loop is None else None)
+            setup = time.perf_counter() - wall0
             tblock = (np.arange(nb) + 1) * self._dt
 
-            def after(i_before: int, i: int, cmd, t_expected: float) -> None:
-                """Checks and recording for the steps i_before+1 .. i just taken (ending at t_expected)."""
-                check_advanced(d, t_expected, self._dt)  # MuJoCo reset a bad state
+            def after(i_before: int, i: int, cmd, t_expected: float | None) -> None:
+                """Checks and recording for the steps i_before+1 .. i just taken (ending at t_expected;
+                None: the compiled loop took them, checked and recorded them)."""
+                if t_expected is not None:
+                    check_advanced(d, t_expected, self._dt)  # MuJoCo reset a bad state
                 if i // 1000 > i_before // 1000:
                     h.check()
                     check_finite(d, d.time)
                     if progress is not None:
                         progress(d.time - self._t_offset)
-                if i // record_every > i_before // record_every:
+                if t_expected is not None and i // record_every > i_before // record_every:
                     record(cmd)
 
             def advance_to(t_target: float) -> None:
                 i = counter["i"]
                 while i < nstep and d.time - self._t_offset < t_target - 0.5 * self._dt:
                     t = d.time - self._t_offset
+                    if loop is not None and t >= self._next_sample - 1e-9:
+                        # whole samples up to the next 1000-step check, the run's end or t_target
+                        room = min(nstep, (i // 1000 + 1) * 1000) - i
+                        if t_target < math.inf:
+                            room = min(room, int(math.floor((t_target - t) / self._dt + 0.5)))
+                        nsample = room // nb
+                        if nsample > 0:
+                            rows = loop.run(i, nsample)
+                            k = counter["k"]
+                            for key, (a, b) in native_loop.REC_COLUMNS.items():
+                                rec[key][k:k + len(rows)] = rows[:, a:b].reshape(rec[key][k:k + len(rows)].shape)
+                            counter["k"] = k + len(rows)
+                            cmd = self.autopilot.command
+                            i_new = i + nsample * nb
+                            after(i, i_new, cmd, None)
+                            i = i_new
+                            continue
                     cmd = self.step_control(d)  # samples the autopilot when due; ballast ctrl
                     if (block is not None and abs(t - (self._next_sample - self.config.sample_time)) < 1e-9
                             and i + nb <= nstep and t + nb * self._dt < t_target + 0.5 * self._dt):
@@ -324,8 +361,97 @@ class ClosedLoop:
         k = counter["k"]
         out = {key: v[:k] for key, v in rec.items()}
         out["euler"][:, 2] = np.unwrap(out["euler"][:, 2])
-        out["wall_time_s"] = time.perf_counter() - wall0
+        out["wall_time_s"] = time.perf_counter() - wall0 - setup
+        out["setup_time_s"] = setup
         return out
+
+
+class _CompiledStretch:
+    """Runs stretches of a ClosedLoop's samples in :func:`robofish_mj.native_loop.run_samples`.
+
+    Copies the autopilot's and the attitude filter's memory in and out around each
+    stretch, so the Python objects stay the state of record (a stretch may be followed
+    by per-step Python steps, or by another stretch).
+    """
+
+    def __init__(self, loop: "ClosedLoop", nb: int, record_every: int, acts: list) -> None:
+        import mujoco
+
+        self.loop, self.nb, self.record_every = loop, nb, record_every
+        m, ids, ap = loop.model, loop.ids, loop.autopilot
+        nl = native_loop
+        offs = hydro.data_field_offsets(m)
+        self.iprm = iprm = np.zeros(nl.NI, dtype=np.int64)
+        iprm[[nl.I_TIME, nl.I_QPOS, nl.I_CTRL, nl.I_XMAT, nl.I_SITE_XPOS]] = [
+            offs["time"], offs["qpos"], offs["ctrl"], offs["xmat"], offs["site_xpos"]]
+        iprm[nl.I_HEAD], iprm[nl.I_CB] = ids.head, ids.cb_site
+        iprm[nl.I_OBJTYPE] = int(mujoco.mjtObj.mjOBJ_SITE)
+        iprm[nl.I_NB], iprm[nl.I_RECORD_EVERY] = nb, record_every
+        iprm[nl.I_BALLAST_ACT:nl.I_BALLAST_ACT + 2] = loop._ballast_ids
+        iprm[nl.I_BALLAST_QPOS:nl.I_BALLAST_QPOS + 2] = ids.ballast_qpos
+        iprm[nl.I_CHAIN_QPOS:nl.I_CHAIN_QPOS + 4] = ids.chain_qpos
+        iprm[nl.I_NACT] = len(acts)
+        iprm[nl.I_ACTS:nl.I_ACTS + len(acts)] = acts
+        self.fprm = np.zeros(nl.NF)
+        self.fprm[nl.F_DT] = loop._dt
+        self.gains = np.array([[float(x) for x in getattr(loop.config, name).core_args] for name in
+                               ("speed", "yaw", "pitch", "roll")])
+        self.fns = nl.functions()
+        self.tblock = (np.arange(nb) + 1) * loop._dt
+        try:  # the drive must be linear in (amplitude scale, bias): checked once, on one beat
+            self._basis(np.arange(int(round(1.0 / loop._dt))) * loop._dt, check=True)
+            self.linear = True
+        except ValueError:
+            self.linear = False
+
+    def _basis(self, t: np.ndarray, check: bool = False) -> np.ndarray:
+        p, pattern = self.loop.params, self.loop.pattern
+        return native_loop.tail_basis(
+            lambda tt, a, b: np.hstack(tail_controls(tt, p, pattern, amplitude_scale=a, bias=b)), t, check=check)
+
+    def run(self, i: int, nsample: int) -> np.ndarray:
+        """nsample samples from step i on (the first one due now); returns the record rows (n, 18)."""
+        nl, loop, d = native_loop, self.loop, self.loop.data
+        ap, iprm, fprm = loop.autopilot, self.iprm, self.fprm
+        nb, offset = self.nb, loop._t_offset
+        ts = nl.step_times(d.time, loop._dt, nsample * nb)[:-1:nb] - offset  # the sample times (s)
+        samples = np.full((nsample, nl.NS), math.nan)
+        samples[:, nl.S_T] = ts
+        path_mode = ap.mode == "path"
+        iprm[nl.I_PATH] = 1 if path_mode else 0
+        if path_mode:
+            here, ahead, vel, tangent = ap.path_samples(ts)
+            samples[:, nl.S_HERE:nl.S_HERE + 3] = here
+            samples[:, nl.S_AHEAD:nl.S_AHEAD + 3] = ahead
+            samples[:, nl.S_VEL:nl.S_VEL + 3] = vel
+            samples[:, nl.S_TAN:nl.S_TAN + 2] = tangent
+            zeta, v_max, look, along, min_distance = ap.path_options
+            fprm[[nl.F_ZETA, nl.F_VMAX, nl.F_MIND]] = zeta, v_max, min_distance
+            iprm[nl.I_LOOKAHEAD], iprm[nl.I_ALONG] = int(look), int(along)
+        else:
+            samples[:, nl.S_SET:nl.S_SET + 4] = ap.setpoint_samples(ts)
+        basis = self._basis((ts[:, None] + self.tblock[None, :]).ravel())
+        rlc, speed_buf, speed_count = ap.memory()
+        fbuf, fcount, yaw_prev, yaw_turns, nwin = loop.filter.state()
+        iprm[nl.I_SPEED_COUNT], iprm[nl.I_FILTER_COUNT] = speed_count, fcount
+        iprm[nl.I_WIN:nl.I_WIN + 3] = nwin
+        iprm[nl.I_STEP0] = i
+        fprm[nl.F_OFFSET], fprm[nl.F_YAW_PREV], fprm[nl.F_YAW_TURNS] = offset, yaw_prev, yaw_turns
+        rec = np.zeros(((i + nsample * nb) // self.record_every - i // self.record_every, nl.NREC))
+        t_abs0 = float(d.time)
+        taken = nl.run_samples(loop.model._address, d._address, self.fns, iprm, fprm, self.gains, rlc, speed_buf,
+                               fbuf, samples, basis, rec)
+        if taken == nl.RESET:
+            t_bad = t_abs0 + (int(iprm[nl.I_STEP0]) - i) * loop._dt
+            check_finite(d, t_bad)
+            raise DivergenceError(f"simulation diverged at t = {t_bad:.3f} s: MuJoCo reset the state")
+        if taken != nsample * nb:
+            raise RuntimeError(f"native closed loop lost the sample clock at t = {d.time - offset:.6f} s "
+                               f"(code {taken}); run with native='block' and report it")
+        ap.restore(rlc, int(iprm[nl.I_SPEED_COUNT]), fprm[nl.F_REFS:nl.F_REFS + 5], float(ts[0]), float(ts[-1]))
+        loop.filter.restore(int(iprm[nl.I_FILTER_COUNT]), float(fprm[nl.F_YAW_PREV]), float(fprm[nl.F_YAW_TURNS]))
+        loop._next_sample = float(ts[-1]) + loop.config.sample_time
+        return rec
 
 
 @dataclass(frozen=True)
@@ -572,11 +698,12 @@ class TrackResult:
     sim_time_s: float
     wall_time_s: float
     joint_angles: np.ndarray | None = None  # theta_2..theta_5 (rad), (n, 4)
+    setup_time_s: float = 0.0  # s to install the callbacks before stepping (native compiles once per process)
 
     def summary(self) -> dict:
         return {"path": self.path.name, "rmse_m": [float(v) for v in self.rmse_m], "rmse_3d_m": self.rmse_3d_m,
                 "mean_speed_mps": self.mean_speed_mps, "duration_s": self.duration_s,
-                "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s}
+                "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s, "setup_time_s": self.setup_time_s}
 
 
 def track_config(base: AutopilotConfig | None = None) -> AutopilotConfig:
@@ -629,4 +756,5 @@ def run_track(path, *, duration: float | None = None, params: FishParams | None 
     return TrackResult(path=pth, t=t, position=rec["position"], reference=ref, euler=rec["euler"], u=rec["u"],
                        command=rec["command"], rmse_m=np.asarray(metrics.rmse(err)), rmse_3d_m=metrics.rmse_3d(err),
                        mean_speed_mps=mean_speed, duration_s=dur, sim_time_s=float(t[-1]),
-                       wall_time_s=rec["wall_time_s"], joint_angles=rec["joint_angles"])
+                       wall_time_s=rec["wall_time_s"], joint_angles=rec["joint_angles"],
+                       setup_time_s=rec["setup_time_s"])

@@ -291,6 +291,9 @@ def data_field_offsets(model) -> dict[str, int]:
 
     import mujoco
 
+    key = bool(model.nu)  # the layout is the build's; only ``ctrl`` depends on the model (absent when nu = 0)
+    if key in _OFFSETS:
+        return dict(_OFFSETS[key])
     d = mujoco.MjData(model)
     base = d._address
     wanted = {name: getattr(d, name).ctypes.data for name, _ in DATA_FIELDS}
@@ -315,7 +318,11 @@ def data_field_offsets(model) -> dict[str, int]:
     # ``buffer`` is the pointer stored just before ``arena`` before ``qpos``; we
     # validate cached views with the qpos pointer itself.
     del d
+    _OFFSETS[key] = dict(found)
     return found
+
+
+_OFFSETS: dict[bool, dict[str, int]] = {}
 
 
 class Hydro:

@@ -17,7 +17,7 @@ model in the process):
   ``mj_applyFT`` / ``mj_objectVelocity`` / ``mj_jacSite`` / ``mj_solveM``
   (the effective mass of the stability limiter) through their addresses (passed in, so
   the machine code holds no process-specific constant and can be cached on disk).
-* a per-process ``cfunc(void(void*, void*))`` (:func:`callback`) that looks the
+* a ``cfunc(void(void*, void*))`` (:func:`callback`, cached on disk too) that looks the
   model address up in a small fixed table (:data:`CAPACITY` rows of
   ``[m_ptr, iprm address, fprm address, last address]``), runs the kernel for
   a registered model and otherwise calls the fallback (the Python trampoline of
@@ -42,7 +42,7 @@ import numpy as np
 
 from . import hydro
 
-__all__ = ["available", "CAPACITY", "callback", "register", "unregister", "set_fallback", "kernel_args"]
+__all__ = ["available", "CAPACITY", "callback", "register", "unregister", "set_fallback", "kernel_args", "drop_stale_cache"]
 
 CAPACITY = 256  # models registered at once (natively) in one process
 
@@ -83,29 +83,43 @@ def _require() -> None:
         raise RuntimeError("the native hydrodynamics callback needs numba: pip install 'robofish-mj[fast]' (or numba>=0.60)")
 
 
-def _drop_stale_cache() -> None:
-    """Delete numba's cached kernels when hydro.py or native.py changed since they were cached.
+def drop_stale_cache(stamp_name: str, sources, cached) -> None:
+    """Delete numba's cached kernels when one of their source files changed since they were cached.
 
     numba checks only the timestamp of the file that defines a cached function,
-    so apply_kernel (native.py) would keep running an old fin_forces_core
-    (hydro.py) after an edit. A stamp of both sources, kept beside the cache, decides.
+    so a kernel would keep running an old version of a core it calls from another
+    file (apply_kernel in native.py calls hydro.py's fin_forces_core). A stamp of all
+    the sources, kept beside the cache, decides.
+
+    Args:
+        stamp_name: file name of the stamp in robofish_mj/__pycache__.
+        sources: the source files (Paths) the kernels are compiled from.
+        cached: (directory, module name) pairs whose ``<module>.*.nbi/nbc`` cache files go.
     """
     import hashlib
     from pathlib import Path
 
-    here = Path(__file__).resolve().parent
-    cache = here / "__pycache__"
+    cache = Path(__file__).resolve().parent / "__pycache__"
     try:
-        digest = hashlib.sha256((here / "hydro.py").read_bytes() + Path(__file__).read_bytes()).hexdigest()
-        stamp = cache / "robofish_native.stamp"
+        digest = hashlib.sha256(b"".join(Path(f).read_bytes() for f in sources)).hexdigest()
+        stamp = cache / stamp_name
         if stamp.is_file() and stamp.read_text() == digest:
             return
-        for f in list(cache.glob("native.*.nb[ic]")) + list(cache.glob("hydro.*.nb[ic]")):
-            f.unlink(missing_ok=True)
+        for folder, module in cached:
+            for f in Path(folder).glob(f"{module}.*.nb[ic]"):
+                f.unlink(missing_ok=True)
         cache.mkdir(exist_ok=True)
         stamp.write_text(digest)
     except OSError:
         pass  # read-only install: the sources cannot change under the cache either
+
+
+def _drop_stale_cache() -> None:
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    drop_stale_cache("robofish_native.stamp", [here / "hydro.py", here / "native.py"],
+                     [(here / "__pycache__", "native"), (here / "__pycache__", "hydro")])
 
 
 if numba is not None:
@@ -204,6 +218,41 @@ if numba is not None:
             return context.get_dummy_value()
 
         return sig, codegen
+
+    def symbol_address(name: str):
+        """An intrinsic returning the address of the process symbol ``name`` (see :func:`publish`).
+
+        The compiled code refers to the symbol by name (a relocation the loader resolves
+        in every process), not to a number: functions using it can be cached on disk.
+        """
+
+        @intrinsic
+        def address(typingctx):
+            sig = nbt.int64()
+
+            def codegen(context, builder, signature, args):
+                mod = builder.module
+                try:
+                    gv = mod.get_global(name)
+                except KeyError:
+                    gv = ir.GlobalVariable(mod, _I64, name=name)
+                    gv.linkage = "external"
+                return builder.ptrtoint(gv, _I64)
+
+            return sig, codegen
+
+        return address
+
+    def publish(name: str, array: np.ndarray) -> None:
+        """Make ``array``'s buffer the process symbol ``name`` (before any code using it is loaded)."""
+        from llvmlite import binding
+
+        binding.add_symbol(name, int(array.ctypes.data))
+
+    publish("robofish_native_table", _TABLE)
+    publish("robofish_native_head", _HEAD)
+    _table_address = symbol_address("robofish_native_table")
+    _head_address = symbol_address("robofish_native_head")
 
     def _jit_same_source(fn, **callees):
         """numba.njit of ``fn``'s own code, with the global names in ``callees`` bound to
@@ -311,19 +360,19 @@ if numba is not None:
             _call_passive(head[1], m, d)
 
 
+def _passive(m_ptr, d_ptr):
+    """The passive callback: the table lookup of :func:`dispatch` (compiled as a cached cfunc by _build)."""
+    dispatch(_ptr_as_int(m_ptr), _ptr_as_int(d_ptr), _table_address(), _head_address())
+
+
 def _build():
-    """Compile the cfunc (the cores, kernel and dispatcher load from numba's cache). Once per process."""
+    """Load (or, the first time, compile) the cfunc and fill in the libmujoco addresses. Once per process."""
     if _compiled:
         return _compiled
     _require()
-    table_addr = int(_TABLE.ctypes.data)
-    head_addr = int(_HEAD.ctypes.data)
-
-    # The only per-process compile: it bakes the two table addresses (so it is not cacheable).
-    @numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr))
-    def passive(m_ptr, d_ptr):
-        dispatch(_ptr_as_int(m_ptr), _ptr_as_int(d_ptr), table_addr, head_addr)
-
+    # cache=True: the tables are reached through process symbols (publish), so the machine code
+    # holds no process-specific address and loads from numba's cache in the next process.
+    passive = numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr), cache=True)(_passive)
     lib = hydro.mujoco_library()
     _HEAD[2] = ctypes.cast(lib.mj_applyFT, ctypes.c_void_p).value
     _HEAD[3] = ctypes.cast(lib.mj_objectVelocity, ctypes.c_void_p).value

@@ -63,16 +63,22 @@ if native.numba is not None:
             native._call_passive(head[1], m, d)  # same void(m, d) signature
 
 
+if native.numba is not None:
+    native.publish("robofish_control_table", _TABLE)
+    native.publish("robofish_control_head", _HEAD)
+    _table_address = native.symbol_address("robofish_control_table")
+    _head_address = native.symbol_address("robofish_control_head")
+
+
+def _control(m_ptr, d_ptr):
+    """The control callback (compiled as a cached cfunc by _build: the tables are process symbols)."""
+    control_dispatch(native._ptr_as_int(m_ptr), native._ptr_as_int(d_ptr), _table_address(), _head_address())
+
+
 def _build():
     if _STATE["cfunc"] is None:
         native._require()
-        table_addr, head_addr = int(_TABLE.ctypes.data), int(_HEAD.ctypes.data)
-
-        @numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr))
-        def control(m_ptr, d_ptr):
-            control_dispatch(native._ptr_as_int(m_ptr), native._ptr_as_int(d_ptr), table_addr, head_addr)
-
-        _STATE["cfunc"] = control
+        _STATE["cfunc"] = numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr), cache=True)(_control)
     return _STATE["cfunc"]
 
 

@@ -480,3 +480,41 @@ def test_control_layer_does_not_import_mujoco():
 
     code = "import sys, robofish_mj.control; assert 'mujoco' not in sys.modules, 'mujoco imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_autopilot_samples_every_period_despite_clock_drift():
+    """d.time is a running sum of dt: after ~40 s it is off k T_s by more than 1e-11 s. Called once per
+    T_s (as ClosedLoop does), the autopilot must sample every time (it skipped samples there while its
+    tolerance was 1e-9 T_s, and held the old command for a whole period)."""
+    from robofish_mj.control.autopilot import Autopilot, Measurement
+
+    ap = Autopilot()
+    ap.hold(speed=0.2, yaw=0.0)
+    meas = Measurement([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.1)
+    t, samples, last = 0.0, 0, None
+    for i in range(64000):  # 64 s of 1 ms steps, time accumulated as MuJoCo does
+        if i % 10 == 0:
+            ap.update(t, meas)
+        if ap.last_references is not last:
+            samples += 1
+            last = ap.last_references
+        t += 0.001
+    assert abs(t - 64.0) > 1e-11  # the drift is there
+    assert samples == 6400
+
+
+def test_ring_mean_is_the_mean_of_the_last_samples():
+    from robofish_mj.control.core import ring_mean, ring_push
+
+    rng = np.random.default_rng(3)
+    buf = np.zeros((5, 2))
+    seen = []
+    count = 0
+    for _ in range(12):
+        row = rng.normal(size=2)
+        seen.append(row)
+        count = ring_push(buf, count, row)
+        for window in (1, 3, 5, 9):
+            k = min(window, len(seen), 5)
+            expected = np.mean(np.array(seen[-k:]), axis=0)
+            assert [ring_mean(buf, count, j, window) for j in range(2)] == pytest.approx(expected, abs=1e-15)

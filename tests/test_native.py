@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 
 import mujoco
 import numpy as np
@@ -168,3 +169,127 @@ def test_block_control_equals_the_per_step_loop():
     np.testing.assert_allclose(out[True]["command"], out[False]["command"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(out[True]["joint_angles"], out[False]["joint_angles"], rtol=0, atol=1e-12)
     assert mujoco.get_mjcb_control() is None
+
+
+# --- the compiled closed loop (robofish_mj.native_loop) ---------------------------------------
+
+def _tracking_loop(path, *, config=None):
+    from robofish_mj import closedloop
+
+    loop = closedloop.ClosedLoop(DEFAULT.replace(gait__ramp_time=0.0), config=config or closedloop.track_config())
+    head = path.initial_heading()
+    loop.reset(path.position(0.0), yaw=head.yaw, pitch=head.pitch, speed=0.4)
+    loop.autopilot.follow(path)
+    return loop
+
+
+RECORD_KEYS = ("t", "position", "euler", "u", "command", "ballast", "joint_angles")
+
+
+def _assert_same_run(a, b, atol=1e-11):
+    for key in RECORD_KEYS:
+        assert a[key].shape == b[key].shape, key
+        np.testing.assert_allclose(a[key], b[key], rtol=0, atol=atol, err_msg=key)
+
+
+@pytest.mark.parametrize("path_name", ["p1", "p2"])
+def test_compiled_loop_equals_the_per_step_loop(path_name):
+    """native='loop' (autopilot compiled with mj_step) = the per-step Python loop, to round-off,
+    and leaves the Python autopilot and filter in the same state (they stay the state of record)."""
+    from robofish_mj.control.paths import get_path
+
+    runs = {}
+    for nat in (False, "loop"):
+        loop = _tracking_loop(get_path(path_name))
+        runs[nat] = (loop, loop.run(2.5, native=nat))
+    _assert_same_run(runs["loop"][1], runs[False][1])
+    (la, _), (lb, _) = runs["loop"], runs[False]
+    assert la.autopilot.command.as_tuple() == pytest.approx(lb.autopilot.command.as_tuple(), abs=1e-12)
+    ra, rb = (dataclasses.astuple(x.autopilot.last_references) for x in (la, lb))
+    assert ra == pytest.approx(rb, abs=1e-12)
+    for name, c in la.autopilot.controllers.items():
+        assert tuple(c.state) == pytest.approx(tuple(lb.autopilot.controllers[name].state), abs=1e-9), name
+    assert la._next_sample == pytest.approx(lb._next_sample, abs=1e-12)
+    assert la.autopilot._next_sample == pytest.approx(lb.autopilot._next_sample, abs=1e-12)
+    np.testing.assert_allclose(la.filter._buf, lb.filter._buf, atol=1e-12)
+    assert mujoco.get_mjcb_control() is None
+
+
+def test_compiled_loop_set_points_and_continuation():
+    """Set-point mode (callable stairs) in the compiled loop, then per-step Python steps after it:
+    the same as the Python loop throughout (the memory is handed back between the two)."""
+    from robofish_mj import closedloop
+
+    def stairs(t):
+        return np.radians(10.0) if t >= 0.6 else 0.0
+
+    out = {}
+    for nat in (False, "loop"):
+        loop = closedloop.ClosedLoop(DEFAULT)
+        loop.reset(speed=0.0, command=closedloop.Command(amplitude_scale=closedloop.speed_to_scale(0.2)))
+        loop.autopilot.hold(speed=0.2, yaw=0.0, pitch=stairs, roll=None)  # roll open loop
+
+        out[nat] = loop.run(1.2, native=nat)  # compiled (or Python) up to 1.2 s ...
+        out[nat]["next"] = loop.run(0.5, native=False)  # ... then the per-step Python loop on the same objects
+    _assert_same_run(out["loop"], out[False])
+    _assert_same_run(out["loop"]["next"], out[False]["next"])
+    assert out["loop"]["command"][-1, 3] == 0.0  # the open-loop roll channel held its output
+
+
+def test_compiled_loop_is_the_default_and_faster_path_choice():
+    from robofish_mj import closedloop, native_loop
+    from robofish_mj.control.paths import p2
+
+    assert native_loop.available()
+    loop = _tracking_loop(p2())
+    a = loop.run(0.5)  # default: the compiled loop where it applies
+    loop = _tracking_loop(p2())
+    b = loop.run(0.5, native="block")
+    _assert_same_run(a, b)
+    with pytest.raises(ValueError, match="native must be"):
+        loop.run(0.1, native="fast")
+    rk4 = closedloop.ClosedLoop(DEFAULT.replace(integrator="RK4"))
+    rk4.reset(speed=0.1)
+    rk4.autopilot.hold(speed=0.1)
+    with pytest.raises(ValueError, match="native='loop' cannot run here"):
+        rk4.run(0.05, native="loop")
+
+
+def test_compiled_loop_blow_up_names_time_and_cause():
+    from robofish_mj import closedloop
+    from robofish_mj.control.paths import p2
+    from robofish_mj.swim import DivergenceError
+
+    loop = _tracking_loop(p2())
+
+    def driver(stepper):
+        stepper.advance_to(0.1)
+        stepper.data.qpos[3] = np.nan
+
+    with pytest.raises(DivergenceError, match=r"simulation diverged at t = 0\.10\d s: MuJoCo warning mjWARN_BADQPOS"):
+        loop.run(1.0, native="loop", driver=driver)
+    assert isinstance(loop, closedloop.ClosedLoop)
+
+
+def test_tail_basis_refuses_a_nonlinear_drive():
+    from robofish_mj import native_loop
+
+    t = np.linspace(0.0, 0.3, 31)
+    lin = native_loop.tail_basis(lambda tt, a, b: np.stack([a * np.sin(tt), b + 0 * tt], axis=-1), t)
+    assert lin.shape == (31, 2, 2)
+    with pytest.raises(ValueError, match="not linear"):
+        native_loop.tail_basis(lambda tt, a, b: np.stack([a * a * np.sin(tt), b + 0 * tt], axis=-1), t)
+
+
+def test_step_times_are_mujocos_clock():
+    """step_times predicts d.time bit for bit (the compiled loop checks its sample clock against it)."""
+    from robofish_mj import native_loop
+
+    m = fishmodel.load()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    d.time = 0.123
+    times = native_loop.step_times(d.time, m.opt.timestep, 300)
+    for k in range(1, 301):
+        mujoco.mj_step(m, d)
+        assert d.time == times[k]

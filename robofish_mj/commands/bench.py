@@ -5,16 +5,17 @@ Measures, on the default fish (same model, same integrator for every rate):
 * step rate (steps/s, one thread, no Python per step: ``mujoco.rollout`` of an
   open-loop forward swim) of bare MuJoCo (no callback), with the Python
   hydrodynamics callback and with the native (numba) one, and their ratios to bare;
-* the closed-loop real-time factor (simulated s per wall s) of tracking P2 with
-  the autopilot (``robofish_mj.closedloop.run_track``), or, where that runner
-  is missing, of the open-loop forward swim (``swim.simulate``; the output says which);
+* the closed-loop real-time factor (simulated s per wall s) of tracking P2 (64 s) with
+  the autopilot (``robofish_mj.closedloop.run_track``; compiled loop with numba), and
+  the bound the physics alone sets at P2's swimming speed;
 * batch scaling: a batch of fish through ``robofish_mj.batch``'s rollout on 1 and N threads;
 * frame time of a 640x480 render (``robofish_mj.render``), skipped with a note
   when it or an OpenGL context is unavailable.
 
 JSON keys (``--json``): machine {cpu, cores}, integrator, timestep_s,
 step_rate {bare, python, native} (steps/s), ratio {python, native} (to bare),
-native_compile_s, realtime {mode, sim_s, wall_s, factor}, batch {nfish, threads,
+native_compile_s, realtime {mode, sim_s, wall_s, setup_s, factor, factors, factor_with_setup,
+physics_factor, overhead}, batch {nfish, threads,
 steps_per_s_1, steps_per_s_n, speedup}, render {ms_per_frame} or {skipped: reason}.
 """
 
@@ -113,24 +114,48 @@ def batch_scaling(*, nfish: int | None = None, nthread: int | None = None, nstep
     return {"nfish": nf, "threads": n, "steps_per_s_1": one, "steps_per_s_n": many, "speedup": many / one}
 
 
-def realtime(duration: float = 10.0) -> dict:
-    """Real-time factor of the closed loop on P2, or of the open-loop swim if the runner is missing."""
-    try:
-        from ..closedloop import run_track
-    except ImportError:
-        run_track = None
-    if run_track is not None:
-        t0 = time.perf_counter()
-        run_track("p2", duration=duration)
-        wall = time.perf_counter() - t0
-        return {"mode": "closed-loop P2 (closedloop.run_track)", "sim_s": duration, "wall_s": wall, "factor": duration / wall}
-    from .. import swim
+def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
+    """Real-time factor of the closed loop on P2 (closedloop.run_track, compiled loop when numba is there).
 
-    t0 = time.perf_counter()
-    swim.simulate(gait="forward", duration=duration)
-    wall = time.perf_counter() - t0
-    return {"mode": "open-loop forward swim (closed-loop runner not available)", "sim_s": duration,
-            "wall_s": wall, "factor": duration / wall}
+    ``factor`` = simulated s / wall s of stepping, the best of ``repeats`` runs (``factors``: all);
+    ``setup_s`` is the first run's one-time install (the native callbacks load from numba's cache
+    or compile once per process) and ``factor_with_setup`` counts it in. ``physics_factor`` is the
+    bound the physics alone sets, measured between the runs (best of ``repeats``): native-hydrodynamics
+    steps of the open-loop gait at P2's speed (0.4 m/s), from a state already swimming, through
+    ``mujoco.rollout`` (no Python per step). ``overhead`` = physics_factor / factor - 1.
+    """
+    from .. import hydro, native
+    from ..closedloop import run_track, speed_to_scale
+
+    physics = None
+    if native.available():
+        import mujoco
+        from mujoco import rollout
+
+        from .. import batch
+
+        m, p, state, _ = _rollout_setup(nstep=1)
+        ctrl = batch.open_loop_controls(m, p, "forward", 12000, amplitude_scale=speed_to_scale(0.4))
+
+        def physics() -> float:
+            with hydro.installed(m, p, native=True):
+                states, _ = rollout.rollout(m, mujoco.MjData(m), state, ctrl[:4000])
+                return _rollout_rate(m, states[0, -1], ctrl[4000:], repeats=1) * p.timestep
+
+    factors, bounds, setup, wall = [], [], None, None
+    for _ in range(max(1, int(repeats))):
+        res = run_track("p2", duration=duration)
+        setup = res.setup_time_s if setup is None else setup
+        factors.append(duration / res.wall_time_s)
+        wall = res.wall_time_s if wall is None else min(wall, res.wall_time_s)
+        if physics is not None:
+            bounds.append(physics())
+    out = {"mode": "closed-loop P2 (closedloop.run_track)", "sim_s": duration, "wall_s": wall, "setup_s": setup,
+           "factor": max(factors), "factors": factors, "factor_with_setup": duration / (wall + setup)}
+    if bounds:
+        out["physics_factor"] = max(bounds)
+        out["overhead"] = out["physics_factor"] / out["factor"] - 1.0
+    return out
 
 
 def frame_time(nframes: int = 20) -> dict:
@@ -172,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
     quick = args.quick
     res = {"machine": machine()}
     res.update(step_rates(nstep=2000 if quick else 5000, repeats=2 if quick else 3))
-    res["realtime"] = realtime(3.0 if quick else 10.0)
+    res["realtime"] = realtime(10.0 if quick else 64.0, repeats=1 if quick else 3)
     res["batch"] = batch_scaling(nthread=args.threads, nstep=1000 if quick else 2000)
     res["render"] = frame_time(5 if quick else 20)
     if args.json:
@@ -190,7 +215,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         print("step rate, native hydrodynamics: skipped (numba not installed)")
     rt = res["realtime"]
-    print(f"real-time factor, {rt['mode']}: {rt['factor']:.2f}x ({rt['sim_s']:g} s in {rt['wall_s']:.2f} s)")
+    print(f"real-time factor, {rt['mode']}: {rt['factor']:.1f}x, best of {len(rt['factors'])} "
+          f"({rt['sim_s']:g} s in {rt['wall_s']:.2f} s; "
+          f"{rt['factor_with_setup']:.1f}x with the {rt['setup_s']:.2f} s set-up)")
+    if "physics_factor" in rt:
+        print(f"  physics alone at P2's speed: {rt['physics_factor']:.1f}x real time "
+              f"(the closed loop's control costs {100 * rt['overhead']:.0f} % on top)")
     b = res["batch"]
     print(f"batch of {b['nfish']} fish: {b['steps_per_s_1']:.0f} steps/s on 1 thread, "
           f"{b['steps_per_s_n']:.0f} on {b['threads']} ({b['speedup']:.2f}x)")

@@ -33,15 +33,17 @@ from typing import Callable, Union
 import numpy as np
 
 from ..params import check_range
-from .guidance import guidance
+from .core import path_references_core, ring_mean, ring_push
+from .guidance import tangent_angles
 from .paths import Path, get_path
-from .rlc import ReachingLawController, RLCGains
+from .rlc import ReachingLawController, RLCGains, RLCState
 
 __all__ = ["CHANNELS", "SPEED_LAWS", "AutopilotConfig", "Measurement", "Command", "References", "Autopilot"]
 
 CHANNELS = ("speed", "yaw", "pitch", "roll")
 SPEED_LAWS = ("paper", "along_track")  # AutopilotConfig.speed_law
 Setpoint = Union[float, Callable[[float], float]]
+MIN_DISTANCE = 1e-9  # m: nearer than this the fish sits on path(t) and steers along its tangent (guidance)
 
 # Plant gains the default PI gains were sized for (SPEC §2; placeholders until
 # tuned on the MuJoCo plant). All are rough static/rate gains, per unit command.
@@ -309,7 +311,7 @@ class Autopilot:
         init = (None,) * 4 if command is None else command.as_tuple()
         for name, u0 in zip(CHANNELS, init):
             self._controllers[name].reset(u0)
-        self._speed_buffer = np.zeros(self._config.speed_window_samples)
+        self._speed_buffer = np.zeros((self._config.speed_window_samples, 1))
         self._speed_count = 0
         self._t0: float | None = None
         self._t_last: float | None = None
@@ -335,14 +337,59 @@ class Autopilot:
             raise ValueError(f"t went backwards ({t!r} s < {self._t_last!r} s); call reset() before a new run")
         self._t_last = t
         ts = self._config.sample_time
-        if t < self._next_sample - 1e-9 * ts:
+        if t < self._next_sample - 1e-6 * ts:  # tolerance: d.time drifts ~1e-12 s per 1000 steps of adding dt
             return self._command
+        self._mark_sample(t)
+        self._sample(t, measurement)
+        return self._command
+
+    def _mark_sample(self, t: float) -> None:
+        # the sample clock: T_s periods counted from the first sample
+        ts = self._config.sample_time
         if self._t0 is None:
             self._t0 = t
         k = math.floor((t - self._t0) / ts + 1e-6) + 1
         self._next_sample = self._t0 + k * ts
-        self._sample(t, measurement)
-        return self._command
+        self._t_last = t
+
+    # --- memory, for a compiled loop (robofish_mj.native_loop) ------------------------
+    def memory(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """(rlc (4, 4), speed buffer (n, 1), speed count): the controllers' [u, e_prev, S, saturated]
+        in CHANNELS order (a copy) and the speed filter's ring buffer (the array itself) and count."""
+        rlc = np.array([[c.state.u, c.state.e_prev, c.state.s, float(c.state.saturated)]
+                        for c in (self._controllers[name] for name in CHANNELS)], dtype=float)
+        return rlc, self._speed_buffer, self._speed_count
+
+    def restore(self, rlc: np.ndarray, speed_count: int, references: np.ndarray, t_first: float, t_last: float) -> None:
+        """Take back the memory after samples at t_first .. t_last (s) ran elsewhere (same laws, compiled).
+
+        Args:
+            rlc: (4, 4) controller rows as :meth:`memory` gives them.
+            speed_count: samples the speed buffer has seen (the buffer was updated in place).
+            references: (5,) the last sample's speed, yaw, pitch, roll references (NaN = open loop)
+                and speed feedback.
+        """
+        for name, row in zip(CHANNELS, rlc):
+            self._controllers[name]._state = RLCState(u=float(row[0]), e_prev=float(row[1]), s=float(row[2]),
+                                                       saturated=bool(row[3]))
+        self._speed_count = int(speed_count)
+        if self._t0 is None:
+            self._t0 = float(t_first)
+        self._mark_sample(float(t_last))
+        ref = [None if math.isnan(x) else float(x) for x in references[:4]]
+        self._references = References(*ref, speed_feedback=float(references[4]))
+        self._command = self._current_command()
+
+    def setpoint_samples(self, t) -> np.ndarray:
+        """Set points (speed, yaw, pitch, roll) at times t (s), shape t.shape + (4,); NaN = open loop."""
+        t = np.asarray(t, dtype=float)
+        out = np.full(t.shape + (4,), math.nan)
+        for j, name in enumerate(CHANNELS):
+            if name in self._setpoints:
+                sp = self._setpoints[name]
+                for idx in np.ndindex(t.shape):
+                    out[idx + (j,)] = self._value(sp, float(t[idx]))
+        return out
 
     def _sample(self, t: float, m: Measurement) -> None:
         v_fb = self._filter_speed(m.surge_speed)
@@ -357,24 +404,34 @@ class Autopilot:
 
     def _reference_values(self, t: float, m: Measurement) -> dict:
         if self._path is not None:
-            cfg = self._config
-            here = self._path.position(t)
-            tangent = self._path.heading(t)
-            g = guidance(m.position_ned, here, zeta=cfg.zeta, v_max=cfg.v_max, coincident=(tangent.pitch, tangent.yaw))
-            if cfg.lookahead_time > 0.0:  # variant: steer at a point further along the path
-                ahead = self._path.position(t + cfg.lookahead_time)
-                steer = guidance(m.position_ned, ahead, zeta=cfg.zeta, v_max=cfg.v_max)
-                g = g._replace(theta_ref=steer.theta_ref, psi_ref=steer.psi_ref)
-            if cfg.speed_law == "along_track":  # variant: path speed fed forward + signed along-track error
-                vel = self._path.velocity(t)
-                speed = float(np.linalg.norm(vel))
-                along = float(np.dot(here - m.position_ned, vel) / speed) if speed > 0.0 else 0.0
-                g = g._replace(v_ref=float(np.clip(speed + cfg.zeta * along, 0.0, cfg.v_max)))
-            return {"speed": g.v_ref, "yaw": g.psi_ref, "pitch": g.theta_ref, "roll": 0.0}  # Eqs. (22)-(23)
+            here, ahead, vel, tangent = self.path_samples(t)
+            v_ref, psi_ref, theta_ref = path_references_core(
+                *(float(x) for x in m.position_ned), *here, *ahead, *vel, *tangent, *self.path_options)
+            return {"speed": v_ref, "yaw": psi_ref, "pitch": theta_ref, "roll": 0.0}  # Eqs. (22)-(23)
         return {
             name: (None if name not in self._setpoints else float(self._value(self._setpoints[name], t)))
             for name in CHANNELS
         }
+
+    @property
+    def path_options(self) -> tuple:
+        """(zeta 1/s, v_max m/s, look-ahead on, along-track speed law, min distance m): the config as
+        :func:`robofish_mj.control.core.path_references_core` takes it."""
+        cfg = self._config
+        return (float(cfg.zeta), float(cfg.v_max), cfg.lookahead_time > 0.0, cfg.speed_law == "along_track",
+                MIN_DISTANCE)
+
+    def path_samples(self, t):
+        """What path mode reads of the path at time(s) t (s): path(t), path(t + look-ahead) (m),
+        path'(t) (m/s), each shape t.shape + (3,), and the tangent's (pitch, yaw) (rad), shape t.shape + (2,)."""
+        pth, cfg = self._path, self._config
+        if pth is None:
+            raise ValueError("path_samples needs path mode: call follow(path) first")
+        here = pth.position(t)
+        ahead = pth.position(np.asarray(t) + cfg.lookahead_time) if cfg.lookahead_time > 0.0 else here
+        vel = pth.velocity(t)
+        psi, theta = tangent_angles(vel)
+        return here, ahead, vel, np.stack([theta, psi], axis=-1)
 
     @staticmethod
     def _value(sp: Setpoint, t: float) -> float:
@@ -382,10 +439,8 @@ class Autopilot:
 
     def _filter_speed(self, u: float) -> float:
         # D10: moving average over one tail beat (ring buffer of the last N samples).
-        n = self._speed_buffer.size
-        self._speed_buffer[self._speed_count % n] = u
-        self._speed_count += 1
-        return float(np.mean(self._speed_buffer[: min(self._speed_count, n)]))
+        self._speed_count = ring_push(self._speed_buffer, self._speed_count, (u,))
+        return float(ring_mean(self._speed_buffer, self._speed_count, 0, self._speed_buffer.shape[0]))
 
     def _forget_errors(self) -> None:
         # Bumpless switch: keep each output, restart the error history (e(-1) = e(0)).

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..params import check_range
+from .core import pursuit_core, tangent_core, wrap_scalar
 
 __all__ = ["GuidanceReference", "guidance", "wrap_angle", "tangent_angles"]
 
@@ -21,12 +22,14 @@ __all__ = ["GuidanceReference", "guidance", "wrap_angle", "tangent_angles"]
 def wrap_angle(a):
     """Wrap angles to (-pi, pi] (rad). Float in, float out; arrays elementwise.
 
-    ``wrap_angle(pi) == pi`` and ``wrap_angle(-pi) == pi``.
+    ``wrap_angle(pi) == pi`` and ``wrap_angle(-pi) == pi``. One law: :func:`~robofish_mj.control.core.wrap_scalar`.
     """
-    a = np.asarray(a, dtype=float)
-    inside = (a > -math.pi) & (a <= math.pi)  # leave these bit-exact
-    w = np.where(inside, a, math.pi - np.mod(math.pi - a, 2.0 * math.pi))
-    return float(w) if np.ndim(w) == 0 else w
+    if isinstance(a, (float, int)) or np.ndim(a) == 0:
+        return wrap_scalar(float(a))
+    return _wrap_array(np.asarray(a, dtype=float))
+
+
+_wrap_array = np.vectorize(wrap_scalar, otypes=[float])
 
 
 class GuidanceReference(NamedTuple):
@@ -46,12 +49,13 @@ def tangent_angles(direction_ned):
     d = np.asarray(direction_ned, dtype=float)
     if d.shape[-1:] != (3,):
         raise ValueError(f"direction_ned must have shape (..., 3), got {d.shape}")
-    horizontal = np.hypot(d[..., 0], d[..., 1])
-    psi = np.arctan2(d[..., 1], d[..., 0])  # Eq. (23), atan2 instead of tan^-1 (D12)
-    theta = -np.arctan2(d[..., 2], horizontal)  # Eq. (23); NED: diving = nose down
-    if psi.ndim == 0:
-        return float(psi), float(theta)
+    if d.ndim == 1:
+        return tangent_core(float(d[0]), float(d[1]), float(d[2]))
+    psi, theta = _tangent_array(d[..., 0], d[..., 1], d[..., 2])
     return psi, theta
+
+
+_tangent_array = np.vectorize(tangent_core, otypes=[float, float])
 
 
 def guidance(
@@ -94,15 +98,12 @@ def guidance(
     q = np.asarray(target_ned, dtype=float)
     if p.shape[-1:] != (3,) or q.shape[-1:] != (3,):
         raise ValueError(f"position_ned and target_ned must have shape (..., 3), got {p.shape} and {q.shape}")
-    delta = q - p
-    distance = np.linalg.norm(delta, axis=-1)
-    psi, theta = tangent_angles(delta)
-    psi = wrap_angle(psi)  # atan2 returns [-pi, pi]; map -pi to pi
-    v = np.minimum(zeta * distance, v_max)  # Eq. (23) with the D12 saturation
-    if coincident is not None:
-        near = distance < min_distance
-        theta = np.where(near, coincident[0], theta)
-        psi = np.where(near, wrap_angle(coincident[1]), psi)
-    if np.ndim(v) == 0:
-        return GuidanceReference(float(theta), float(psi), float(v))
-    return GuidanceReference(np.asarray(theta), np.asarray(psi), v)
+    ct, cp = (math.nan, math.nan) if coincident is None else (float(coincident[0]), float(coincident[1]))
+
+    def one(px, py, pz, qx, qy, qz):
+        return pursuit_core(px, py, pz, qx, qy, qz, zeta, v_max, ct, cp, min_distance)[:3]  # Eq. (23), D12
+
+    if p.shape == (3,) and q.shape == (3,):
+        return GuidanceReference(*one(*(float(x) for x in p), *(float(x) for x in q)))
+    out = np.vectorize(one, otypes=[float] * 3)(p[..., 0], p[..., 1], p[..., 2], q[..., 0], q[..., 1], q[..., 2])
+    return GuidanceReference(*(np.asarray(x) for x in out))

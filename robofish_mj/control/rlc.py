@@ -47,12 +47,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
 
 from ..params import check_range
-from .guidance import wrap_angle
+from .core import rlc_core
 
 __all__ = ["RLCGains", "RLCState", "rlc_initial_state", "rlc_step", "ReachingLawController"]
 
@@ -114,6 +115,15 @@ class RLCGains:
             raise ValueError(f"direction must be +1 or -1, got {self.direction!r}")
         if not isinstance(self.wrap_error, bool):
             raise ValueError(f"wrap_error must be True or False, got {self.wrap_error!r}")
+
+    @cached_property
+    def core_args(self) -> tuple:
+        """The gains as :func:`robofish_mj.control.core.rlc_core` takes them: (lambda, sigma, BL, alpha,
+        K_c, T_s, u_min, u_max, rate step per sample (-1 = none), direction, wrap_error)."""
+        step = -1.0 if self.rate_limit is None else float(self.rate_limit * self.sample_time)
+        return (float(self.lam), float(self.sigma), float(self.boundary_layer), float(self.alpha), float(self.k_c),
+                float(self.sample_time), float(self.u_min), float(self.u_max), step, float(self.direction),
+                bool(self.wrap_error))
 
     @property
     def beta(self) -> float:
@@ -188,6 +198,10 @@ def rlc_initial_state(gains: RLCGains, *, u0: float | None = None) -> RLCState:
     return RLCState(u=float(u), e_prev=math.nan)
 
 
+def _scalar(x) -> bool:
+    return isinstance(x, (float, int)) or np.ndim(x) == 0
+
+
 def rlc_step(gains: RLCGains, state: RLCState, reference, measurement) -> tuple:
     """One sample of the reaching-law controller (Eqs. 26-30, SPEC §1.8). Pure.
 
@@ -201,25 +215,13 @@ def rlc_step(gains: RLCGains, state: RLCState, reference, measurement) -> tuple:
         (u, new_state): the output u(k) ([u], same shape as the error) and the
         state for the next sample.
     """
-    e = np.asarray(reference, dtype=float) - np.asarray(measurement, dtype=float)
-    if gains.wrap_error:
-        e = wrap_angle(e)
-    e_prev = np.where(np.isnan(state.e_prev), e, state.e_prev)  # D11: e(-1) = e(0)
-    de = e - e_prev
-    if gains.wrap_error:
-        de = wrap_angle(de)  # the error crossing +-pi is not a 2 pi jump
-    s = gains.lam * e + de / gains.sample_time  # Eq. (26)
-    du = gains.direction * gains.k_c * (
-        gains.sigma * np.clip(s / gains.boundary_layer, -1.0, 1.0) + gains.alpha * s
-    )  # Eqs. (28), (30)
-    if gains.rate_limit is not None:
-        step = gains.rate_limit * gains.sample_time
-        du = np.clip(du, -step, step)
-    u_free = state.u + du
-    u = np.clip(u_free, gains.u_min, gains.u_max)  # clamp = anti-windup (integration frozen)
-    saturated = (u_free > gains.u_max) | (u_free < gains.u_min)
-    if np.ndim(u) == 0:
-        u, e, s, saturated = float(u), float(e), float(s), bool(saturated)
+    args = gains.core_args
+    if _scalar(reference) and _scalar(measurement) and _scalar(state.u) and _scalar(state.e_prev):
+        u, e, s, saturated = rlc_core(float(state.u), float(state.e_prev), float(reference), float(measurement), *args)
+        return u, RLCState(u=u, e_prev=e, s=s, saturated=bool(saturated))
+    # arrays: the same scalar law elementwise (one implementation, robofish_mj.control.core)
+    u, e, s, saturated = np.vectorize(lambda up, ep, r, y: rlc_core(up, ep, r, y, *args), otypes=[float] * 3 + [bool])(
+        state.u, state.e_prev, reference, measurement)
     return u, RLCState(u=u, e_prev=e, s=s, saturated=saturated)
 
 
