@@ -293,3 +293,16 @@ def test_step_times_are_mujocos_clock():
     for k in range(1, 301):
         mujoco.mj_step(m, d)
         assert d.time == times[k]
+
+
+def test_compiled_loop_with_a_frame_driver():
+    """A video driver stops the run every 1/30 s, mid autopilot period: the compiled loop runs the whole
+    periods in between, the per-step loop the rest, and the result is the per-step loop's."""
+    from robofish_mj.control.paths import p2
+
+    def driver(stepper):
+        for k in range(1, 45):
+            stepper.advance_to(k / 30)
+
+    out = {nat: _tracking_loop(p2()).run(1.6, native=nat, driver=driver) for nat in (False, "loop")}
+    _assert_same_run(out["loop"], out[False])

@@ -80,37 +80,45 @@ def _rollout_rate(m, state, ctrl, *, nfish: int = 1, nthread: int = 1, repeats: 
 
 
 def step_rates(*, nstep: int = 5000, repeats: int = 3, python: bool = True) -> dict:
-    """Step rates (steps/s, one thread) bare / Python callback / native callback on one model."""
+    """Step rates (steps/s, one thread) bare / Python callback / native callback on one model.
+
+    Bare and native runs alternate ``repeats`` times and the best of each is kept (the machine's
+    speed drifts between runs); the Python callback, 5x slower, runs once on a fifth of the steps.
+    """
     from .. import hydro, native
 
     m, p, state, ctrl = _rollout_setup(nstep=nstep)
-    out = {"integrator": p.integrator, "timestep_s": p.timestep}
-    rates = {"bare": _rollout_rate(m, state, ctrl, repeats=repeats)}
+    out = {"integrator": p.integrator, "timestep_s": p.timestep, "native_compile_s": None}
+    rates = {"bare": 0.0}
     if python:
         with hydro.installed(m, p, native=False):
             rates["python"] = _rollout_rate(m, state, ctrl[: max(nstep // 5, 200)], repeats=1)
-    if native.available():
-        t0 = time.perf_counter()
-        with hydro.installed(m, p, native=True):
-            out["native_compile_s"] = time.perf_counter() - t0
-            rates["native"] = _rollout_rate(m, state, ctrl, repeats=repeats)
-    else:
-        out["native_compile_s"] = None
+    for _ in range(max(1, int(repeats))):
+        rates["bare"] = max(rates["bare"], _rollout_rate(m, state, ctrl, repeats=1))
+        if native.available():
+            t0 = time.perf_counter()
+            with hydro.installed(m, p, native=True):
+                if out["native_compile_s"] is None:
+                    out["native_compile_s"] = time.perf_counter() - t0
+                rates["native"] = max(rates.get("native", 0.0), _rollout_rate(m, state, ctrl, repeats=1))
     out["step_rate"] = rates
     out["ratio"] = {k: v / rates["bare"] for k, v in rates.items() if k != "bare"}
     return out
 
 
-def batch_scaling(*, nfish: int | None = None, nthread: int | None = None, nstep: int = 2000) -> dict:
-    """Rollout throughput (steps/s, all fish) with the native callback on 1 and N threads."""
+def batch_scaling(*, nfish: int | None = None, nthread: int | None = None, nstep: int = 2000,
+                  repeats: int = 3) -> dict:
+    """Rollout throughput (steps/s, all fish) with the native callback on 1 and N threads (best of ``repeats``)."""
     from .. import hydro, native
 
     n = nthread or os.cpu_count() or 1
     nf = nfish or 4 * n
     m, p, state, ctrl = _rollout_setup(nstep=nstep)
+    one = many = 0.0
     with hydro.installed(m, p, native=native.available()):
-        one = _rollout_rate(m, state, ctrl, nfish=nf, nthread=1, repeats=2)
-        many = _rollout_rate(m, state, ctrl, nfish=nf, nthread=n, repeats=2)
+        for _ in range(repeats):  # interleaved, best of each: the machine's speed drifts between runs
+            one = max(one, _rollout_rate(m, state, ctrl, nfish=nf, nthread=1, repeats=1))
+            many = max(many, _rollout_rate(m, state, ctrl, nfish=nf, nthread=n, repeats=1))
     return {"nfish": nf, "threads": n, "steps_per_s_1": one, "steps_per_s_n": many, "speedup": many / one}
 
 
