@@ -60,3 +60,19 @@ def test_value_errors_from_the_library_become_one_line(capsys, monkeypatch):
     assert cli.main(["swim", "--duration", "1"]) == 2
     err = capsys.readouterr().err
     assert err.strip() == "robofish swim: error: fin.span must be in (0, 0.5] m, got -1"
+
+
+def test_bench_realtime_reports_consistent_numbers():
+    """robofish bench's P2 real-time entry (short run): best-of-N, set-up counted in separately, and the
+    physics bound beside it. Structure and consistency only: speeds are measured in benchmarks/."""
+    from robofish_mj import native
+    from robofish_mj.commands import bench
+
+    rt = bench.realtime(0.5, repeats=2)
+    assert rt["sim_s"] == 0.5 and len(rt["factors"]) == 2
+    assert rt["factor"] == max(rt["factors"]) > 0.0
+    assert 0.0 < rt["factor_with_setup"] <= rt["factor"]
+    assert rt["wall_s"] == pytest.approx(0.5 / rt["factor"])
+    if native.available():
+        assert rt["physics_factor"] > 0.0
+        assert rt["overhead"] == pytest.approx(rt["physics_factor"] / rt["factor"] - 1.0)
