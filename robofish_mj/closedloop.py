@@ -32,6 +32,7 @@ reported as ``overshoot_raw_pct`` (speed ripple at 0.4 m/s alone is ~12 %).
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time
 from contextlib import ExitStack
@@ -235,7 +236,7 @@ class ClosedLoop:
 
     def run(self, duration: float, *, record_every: int = 10, progress: Callable[[float], None] | None = None,
             reference: Callable[[float], np.ndarray] | None = None,
-            driver: Callable[["_Stepper"], None] | None = None, native: bool | None = None) -> dict:
+            driver: Callable[["_Stepper"], None] | None = None, native: bool | str | None = None) -> dict:
         """Step ``duration`` seconds with the hydrodynamics installed; return recorded arrays.
 
         Args:
@@ -248,11 +249,17 @@ class ClosedLoop:
                 ~3x faster than "block"; needs the native hydrodynamics callback); ``"block"`` =
                 Python samples the autopilot, each period's steps run in C
                 (``robofish_mj.native_control``); False = the per-step Python loop (the reference).
-                All give the same result to round-off (tests/test_native.py).
+                All give the same result to round-off (tests/test_native.py). With a Python
+                ``mjcb_control`` installed, the default is the per-step loop. In "loop", set-point
+                callables (``Autopilot.hold``) are evaluated ahead, for up to 1 s of samples at a time:
+                they must be functions of t alone. A MuJoCo fatal error (``mju_error``, e.g. an arena
+                overflow; none occurs on this model) inside a compiled stretch cannot become a Python
+                exception and ends the process.
 
         Keys: t (n,), position (n, 3) NED m, euler (n, 3) rad (yaw unwrapped), u (n,) m/s,
-        command (n, 4), ballast (n, 2) m, joint_angles (n, 4) rad; plus wall_time_s (s of stepping)
-        and setup_time_s (s to install the callbacks before it: the native ones compile once per process).
+        command (n, 4), ballast (n, 2) m, joint_angles (n, 4) rad; plus wall_time_s (s of stepping,
+        after the set-up) and setup_time_s (s to install the callbacks and load the compiled loop
+        before it: numba loads them from its cache, or compiles them the first time).
         """
         import mujoco
 
@@ -282,19 +289,23 @@ class ClosedLoop:
         # d.time is ambiguous: it keeps the per-step loop.
         if native not in (None, True, False, "loop", "block"):
             raise ValueError(f"native must be None, True, False, 'loop' or 'block', got {native!r}")
+        prev = mujoco.get_mjcb_control()
+        python_control = prev is not None and not isinstance(prev, ctypes._CFuncPtr)  # native paths cannot chain it
         use_block = (native is not False and nb > 1 and abs(nb * self._dt - self.config.sample_time) < 1e-12
                      and record_every % nb == 0 and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
-                     and native_control.available())
+                     and native_control.available() and not (python_control and native in (None, True)))
         acts = self._servo_ids + self._motor_ids
         with hydro.installed(m, self.params) as h, ExitStack() as stack:
             loop = (_CompiledStretch(self, nb, record_every, acts)
-                    if use_block and native != "block" and h.native and len(acts) <= native_loop.MAX_ACTS else None)
+                    if use_block and native != "block" and h.native and not python_control
+                    and len(acts) <= native_loop.MAX_ACTS and _drive_in_range(self.config) else None)
             if loop is not None and not loop.linear:
                 loop = None
             if native == "loop" and loop is None:
                 raise ValueError("native='loop' cannot run here: it needs numba, the native hydrodynamics, a sample "
                                  "time of a whole number (> 1) of physics steps, record_every a multiple of it, an "
-                                 "integrator other than RK4 and a tail drive linear in amplitude scale and bias")
+                                 "integrator other than RK4, no Python control callback, speed/yaw output limits "
+                                 "within the gait's ranges and a tail drive linear in amplitude scale and bias")
             block = (stack.enter_context(native_control.BlockControl(m, d, acts, max_rows=nb))
                      if use_block and loop is None else None)
             setup = time.perf_counter() - wall0
@@ -366,6 +377,13 @@ class ClosedLoop:
         return out
 
 
+def _drive_in_range(cfg: AutopilotConfig) -> bool:
+    """Whether every speed / yaw output the RLC can hold lies inside gait.servo_references's checked ranges
+    (amplitude scale [0, 5], bias +-pi/2 rad): the compiled loop applies them without that check."""
+    return 0.0 <= cfg.speed.u_min and cfg.speed.u_max <= 5.0 and -math.pi / 2 <= cfg.yaw.u_min and \
+        cfg.yaw.u_max <= math.pi / 2
+
+
 class _CompiledStretch:
     """Runs stretches of a ClosedLoop's samples in :func:`robofish_mj.native_loop.run_samples`.
 
@@ -403,6 +421,10 @@ class _CompiledStretch:
             self.linear = True
         except ValueError:
             self.linear = False
+        # load (or compile) the kernel now, in the set-up: a call with no samples
+        nl.run_samples(m._address, loop.data._address, self.fns, iprm.copy(), self.fprm.copy(), self.gains,
+                       np.zeros((4, 4)), np.zeros((1, 1)), np.zeros((1, 3)), np.zeros((0, nl.NS)),
+                       np.zeros((0, 2, len(acts))), np.zeros((0, nl.NREC)))
 
     def _basis(self, t: np.ndarray, check: bool = False) -> np.ndarray:
         p, pattern = self.loop.params, self.loop.pattern
@@ -447,7 +469,7 @@ class _CompiledStretch:
             raise DivergenceError(f"simulation diverged at t = {t_bad:.3f} s: MuJoCo reset the state")
         if taken != nsample * nb:
             raise RuntimeError(f"native closed loop lost the sample clock at t = {d.time - offset:.6f} s "
-                               f"(code {taken}); run with native='block' and report it")
+                               f"(code {taken}); reset() the loop, run it with native='block' and report this")
         ap.restore(rlc, int(iprm[nl.I_SPEED_COUNT]), fprm[nl.F_REFS:nl.F_REFS + 5], float(ts[0]), float(ts[-1]))
         loop.filter.restore(int(iprm[nl.I_FILTER_COUNT]), float(fprm[nl.F_YAW_PREV]), float(fprm[nl.F_YAW_TURNS]))
         loop._next_sample = float(ts[-1]) + loop.config.sample_time
@@ -696,9 +718,9 @@ class TrackResult:
     mean_speed_mps: float
     duration_s: float
     sim_time_s: float
-    wall_time_s: float
+    wall_time_s: float  # s of stepping, after the set-up (setup_time_s)
     joint_angles: np.ndarray | None = None  # theta_2..theta_5 (rad), (n, 4)
-    setup_time_s: float = 0.0  # s to install the callbacks before stepping (native compiles once per process)
+    setup_time_s: float = 0.0  # s to install the callbacks and load the compiled loop before stepping
 
     def summary(self) -> dict:
         return {"path": self.path.name, "rmse_m": [float(v) for v in self.rmse_m], "rmse_3d_m": self.rmse_3d_m,

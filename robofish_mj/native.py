@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import ctypes
 import types as pytypes
+from pathlib import Path
 
 import numpy as np
 
@@ -83,47 +84,42 @@ def _require() -> None:
         raise RuntimeError("the native hydrodynamics callback needs numba: pip install 'robofish-mj[fast]' (or numba>=0.60)")
 
 
-def drop_stale_cache(stamp_name: str, sources, cached) -> None:
-    """Delete numba's cached kernels when one of their source files changed since they were cached.
+def drop_stale_cache(stamp_name: str, sources, functions) -> None:
+    """Forget numba's cached machine code of ``functions`` when one of ``sources`` changed since.
 
     numba checks only the timestamp of the file that defines a cached function,
     so a kernel would keep running an old version of a core it calls from another
     file (apply_kernel in native.py calls hydro.py's fin_forces_core). A stamp of all
-    the sources, kept beside the cache, decides.
+    the sources, kept in numba's own cache folder (in-tree ``__pycache__``, the per-user
+    cache or ``NUMBA_CACHE_DIR``, as numba's locator chooses), decides; stale indexes are
+    emptied through numba's cache objects, wherever they live. Call it before the
+    functions first run.
 
     Args:
-        stamp_name: file name of the stamp in robofish_mj/__pycache__.
+        stamp_name: file name of the stamp.
         sources: the source files (Paths) the kernels are compiled from.
-        cached: (directory, module name) pairs whose ``<module>.*.nbi/nbc`` cache files go.
+        functions: the cached functions (Python functions, or numba dispatchers: their ``py_func``).
     """
     import hashlib
     from pathlib import Path
 
-    cache = Path(__file__).resolve().parent / "__pycache__"
+    from numba.core.caching import FunctionCache
+
     try:
+        caches = [FunctionCache(getattr(f, "py_func", f)) for f in functions]
         digest = hashlib.sha256(b"".join(Path(f).read_bytes() for f in sources)).hexdigest()
-        stamp = cache / stamp_name
+        stamp = Path(caches[0].cache_path) / stamp_name
         if stamp.is_file() and stamp.read_text() == digest:
             return
-        for folder, module in cached:
-            for f in Path(folder).glob(f"{module}.*.nb[ic]"):
-                f.unlink(missing_ok=True)
-        cache.mkdir(exist_ok=True)
+        for c in caches:
+            c.flush()
+        stamp.parent.mkdir(parents=True, exist_ok=True)
         stamp.write_text(digest)
-    except OSError:
-        pass  # read-only install: the sources cannot change under the cache either
-
-
-def _drop_stale_cache() -> None:
-    from pathlib import Path
-
-    here = Path(__file__).resolve().parent
-    drop_stale_cache("robofish_native.stamp", [here / "hydro.py", here / "native.py"],
-                     [(here / "__pycache__", "native"), (here / "__pycache__", "hydro")])
+    except (OSError, RuntimeError):
+        pass  # no writable cache (numba then does not cache either)
 
 
 if numba is not None:
-    _drop_stale_cache()
     # Module-level definitions so that numba's on-disk cache (cache=True) finds them
     # again in the next process: closures would miss it every time.
     _I64 = ir.IntType(64)
@@ -363,6 +359,13 @@ if numba is not None:
 def _passive(m_ptr, d_ptr):
     """The passive callback: the table lookup of :func:`dispatch` (compiled as a cached cfunc by _build)."""
     dispatch(_ptr_as_int(m_ptr), _ptr_as_int(d_ptr), _table_address(), _head_address())
+
+
+if numba is not None:
+    _HERE = Path(__file__).resolve().parent
+    drop_stale_cache("robofish_native.stamp", [_HERE / "hydro.py", _HERE / "native.py"],
+                     [fin_normal_force_core, lighthill_coefficients, fin_forces_core, effective_mass, apply_kernel,
+                      dispatch, _passive])
 
 
 def _build():

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
+from pathlib import Path
 
 import numpy as np
 
@@ -73,6 +74,12 @@ if native.numba is not None:
 def _control(m_ptr, d_ptr):
     """The control callback (compiled as a cached cfunc by _build: the tables are process symbols)."""
     control_dispatch(native._ptr_as_int(m_ptr), native._ptr_as_int(d_ptr), _table_address(), _head_address())
+
+
+if native.numba is not None:
+    _here = Path(__file__).resolve().parent
+    native.drop_stale_cache("robofish_native_control.stamp", [_here / "native_control.py", _here / "native.py"],
+                            [control_dispatch, _control])
 
 
 def _build():

@@ -86,13 +86,6 @@ def tail_basis(tail_controls, t: np.ndarray, *, check: bool = True) -> np.ndarra
 if native.numba is not None:
     import numba
 
-    _here = Path(__file__).resolve().parent
-    native.drop_stale_cache(
-        "robofish_native_loop.stamp",
-        [_here / "native_loop.py", _here / "native.py", _here / "swim.py", _here / "control" / "core.py"],
-        [(_here / "__pycache__", "native_loop"), (_here / "__pycache__", "swim"),
-         (_here / "control" / "__pycache__", "core")],
-    )
     _same = native._jit_same_source
     wrap_scalar = numba.njit(cache=True)(core.wrap_scalar)
     tangent_core = numba.njit(cache=True)(core.tangent_core)
@@ -213,6 +206,16 @@ if native.numba is not None:
                     nrec += 1
         iprm[I_STEP0] = step
         return taken
+
+
+if native.numba is not None:
+    _here = Path(__file__).resolve().parent
+    native.drop_stale_cache(
+        "robofish_native_loop.stamp",
+        [_here / "native_loop.py", _here / "native.py", _here / "swim.py", _here / "control" / "core.py"],
+        [wrap_scalar, tangent_core, pursuit_core, path_references_core, rlc_core, ring_push, ring_mean, unwrap_turns,
+         remainder_2pi, euler_zyx, _read_state, run_samples],
+    )
 
 
 def functions() -> np.ndarray:

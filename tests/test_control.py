@@ -518,3 +518,14 @@ def test_ring_mean_is_the_mean_of_the_last_samples():
             k = min(window, len(seen), 5)
             expected = np.mean(np.array(seen[-k:]), axis=0)
             assert [ring_mean(buf, count, j, window) for j in range(2)] == pytest.approx(expected, abs=1e-15)
+
+
+def test_guidance_coincident_arrays_and_nan():
+    near = np.zeros((2, 3))
+    g = guidance(near, near, coincident=(np.array([0.1, 0.2]), np.array([0.3, 4.0])))
+    np.testing.assert_allclose(g.theta_ref, [0.1, 0.2])
+    np.testing.assert_allclose(g.psi_ref, [0.3, 4.0 - 2 * math.pi])  # wrapped
+    g = guidance([1, 1, 1], [1, 1, 1], coincident=(math.nan, math.nan))  # given: returned as given
+    assert math.isnan(g.theta_ref) and math.isnan(g.psi_ref) and g.v_ref == 0.0
+    g = guidance([1, 1, 1], [1, 1, 1])  # none given: the atan2(0, 0) = 0 convention
+    assert (g.theta_ref, g.psi_ref) == (0.0, 0.0)

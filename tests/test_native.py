@@ -306,3 +306,40 @@ def test_compiled_loop_with_a_frame_driver():
 
     out = {nat: _tracking_loop(p2()).run(1.6, native=nat, driver=driver) for nat in (False, "loop")}
     _assert_same_run(out["loop"], out[False])
+
+
+def test_python_control_callback_keeps_the_per_step_loop():
+    """A Python mjcb_control cannot run inside compiled code: the default path falls back to the
+    per-step loop (same result as native=False), and native='loop' says why it cannot run."""
+    from robofish_mj.control.paths import p2
+
+    calls = []
+    loops = [_tracking_loop(p2()) for _ in range(3)]
+    mujoco.set_mjcb_control(lambda m, d: calls.append(1))
+    try:
+        a = loops[0].run(0.2)
+        assert len(calls) >= 200  # the callback ran at every step
+        b = loops[1].run(0.2, native=False)
+        with pytest.raises(ValueError, match="no Python control callback"):
+            loops[2].run(0.1, native="loop")
+    finally:
+        mujoco.set_mjcb_control(None)
+    _assert_same_run(a, b, atol=0.0)
+
+
+def test_compiled_loop_refuses_outputs_beyond_the_gait_ranges():
+    """The compiled loop applies amplitude scale and bias without gait's range checks, so it only runs
+    when the RLC limits keep them inside ([0, 5], +-pi/2); otherwise the checked paths run."""
+    from dataclasses import replace
+
+    from robofish_mj import closedloop
+    from robofish_mj.control.autopilot import AutopilotConfig
+
+    cfg = AutopilotConfig()
+    wide = replace(cfg, speed=replace(cfg.speed, u_max=8.0))
+    assert closedloop._drive_in_range(cfg) and not closedloop._drive_in_range(wide)
+    loop = closedloop.ClosedLoop(DEFAULT, config=wide)
+    loop.reset(speed=0.1)
+    loop.autopilot.hold(speed=0.1)
+    with pytest.raises(ValueError, match="output limits"):
+        loop.run(0.1, native="loop")

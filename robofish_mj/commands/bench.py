@@ -7,7 +7,7 @@ Measures, on the default fish (same model, same integrator for every rate):
   hydrodynamics callback and with the native (numba) one, and their ratios to bare;
 * the closed-loop real-time factor (simulated s per wall s) of tracking P2 (64 s) with
   the autopilot (``robofish_mj.closedloop.run_track``; compiled loop with numba), and
-  the bound the physics alone sets at P2's swimming speed;
+  what the physics alone gives at P2's swimming speed;
 * batch scaling: a batch of fish through ``robofish_mj.batch``'s rollout on 1 and N threads;
 * frame time of a 640x480 render (``robofish_mj.render``), skipped with a note
   when it or an OpenGL context is unavailable.
@@ -126,11 +126,13 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
     """Real-time factor of the closed loop on P2 (closedloop.run_track, compiled loop when numba is there).
 
     ``factor`` = simulated s / wall s of stepping, the best of ``repeats`` runs (``factors``: all);
-    ``setup_s`` is the first run's one-time install (the native callbacks load from numba's cache
-    or compile once per process) and ``factor_with_setup`` counts it in. ``physics_factor`` is the
-    bound the physics alone sets, measured between the runs (best of ``repeats``): native-hydrodynamics
-    steps of the open-loop gait at P2's speed (0.4 m/s), from a state already swimming, through
-    ``mujoco.rollout`` (no Python per step). ``overhead`` = physics_factor / factor - 1.
+    ``setup_s`` is the first run's set-up (installing the native callbacks and loading the compiled
+    loop: from numba's cache, or compiled the first time; near 0 when an earlier part of the process
+    loaded them) and ``factor_with_setup`` counts it in. ``physics_factor`` is what the physics alone
+    gives at that speed, measured between the runs (best of ``repeats``): native-hydrodynamics steps of
+    the open-loop gait at P2's speed (0.4 m/s), from a state already swimming, through ``mujoco.rollout``
+    (no Python per step). A reference, not a strict bound (another trajectory; ``overhead`` =
+    physics_factor / factor - 1 can come out slightly negative).
     """
     from .. import hydro, native
     from ..closedloop import run_track, speed_to_scale
@@ -150,18 +152,18 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
                 states, _ = rollout.rollout(m, mujoco.MjData(m), state, ctrl[:4000])
                 return _rollout_rate(m, states[0, -1], ctrl[4000:], repeats=1) * p.timestep
 
-    factors, bounds, setup, wall = [], [], None, None
+    factors, physics_rates, setup, wall = [], [], None, None
     for _ in range(max(1, int(repeats))):
         res = run_track("p2", duration=duration)
         setup = res.setup_time_s if setup is None else setup
         factors.append(duration / res.wall_time_s)
         wall = res.wall_time_s if wall is None else min(wall, res.wall_time_s)
         if physics is not None:
-            bounds.append(physics())
+            physics_rates.append(physics())
     out = {"mode": "closed-loop P2 (closedloop.run_track)", "sim_s": duration, "wall_s": wall, "setup_s": setup,
            "factor": max(factors), "factors": factors, "factor_with_setup": duration / (wall + setup)}
-    if bounds:
-        out["physics_factor"] = max(bounds)
+    if physics_rates:
+        out["physics_factor"] = max(physics_rates)
         out["overhead"] = out["physics_factor"] / out["factor"] - 1.0
     return out
 
@@ -219,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"step rate, Python hydrodynamics: {sr['python']:9.0f} steps/s  ({ratio['python']:.2f}x bare)")
     if "native" in sr:
         print(f"step rate, native hydrodynamics: {sr['native']:9.0f} steps/s  ({ratio['native']:.2f}x bare; "
-              f"install + compile {res['native_compile_s']:.2f} s)")
+              f"install {res['native_compile_s']:.2f} s: numba cache load, or compile the first time)")
     else:
         print("step rate, native hydrodynamics: skipped (numba not installed)")
     rt = res["realtime"]
@@ -228,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
           f"{rt['factor_with_setup']:.1f}x with the {rt['setup_s']:.2f} s set-up)")
     if "physics_factor" in rt:
         print(f"  physics alone at P2's speed: {rt['physics_factor']:.1f}x real time "
-              f"(the closed loop's control costs {100 * rt['overhead']:.0f} % on top)")
+              f"(the closed loop's control: {100 * rt['overhead']:+.0f} % on top)")
     b = res["batch"]
     print(f"batch of {b['nfish']} fish: {b['steps_per_s_1']:.0f} steps/s on 1 thread, "
           f"{b['steps_per_s_n']:.0f} on {b['threads']} ({b['speedup']:.2f}x)")

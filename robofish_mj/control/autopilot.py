@@ -291,7 +291,8 @@ class Autopilot:
 
         A channel given None runs open loop and holds its current output (u0
         after a reset): e.g. ``hold(speed=0.2)`` for a speed step, ``hold(speed=0.2,
-        yaw=math.radians(20))`` for a yaw step (D15).
+        yaw=math.radians(20))`` for a yaw step (D15). A function must depend on t alone: a
+        compiled closed loop (robofish_mj.native_loop) evaluates it ahead of the simulation.
         """
         given = {"speed": speed, "yaw": yaw, "pitch": pitch, "roll": roll}
         for name, value in given.items():

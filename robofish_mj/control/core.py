@@ -69,17 +69,18 @@ def tangent_core(dx, dy, dz):
     return math.atan2(dy, dx), -math.atan2(dz, math.hypot(dx, dy))  # atan2 instead of tan^-1 (D12)
 
 
-def pursuit_core(px, py, pz, qx, qy, qz, zeta, v_max, coincident_theta, coincident_psi, min_distance):
+def pursuit_core(px, py, pz, qx, qy, qz, zeta, v_max, use_coincident, coincident_theta, coincident_psi,
+                 min_distance):
     """Eq. (23) for one target (NED, m): (theta_ref, psi_ref, v_ref, |Delta|), Delta = q - p (D12).
 
     theta_ref = -atan2(Delta_z, |Delta_xy|) (rad, nose up > 0), psi_ref = atan2(Delta_y, Delta_x)
-    wrapped to (-pi, pi], v_ref = min(zeta |Delta|, v_max) (m/s). Where |Delta| < min_distance (m)
-    the angles are (coincident_theta, wrapped coincident_psi) instead, unless those are NaN.
+    wrapped to (-pi, pi], v_ref = min(zeta |Delta|, v_max) (m/s). With ``use_coincident``, where
+    |Delta| < min_distance (m) the angles are (coincident_theta, wrapped coincident_psi) instead.
     """
     dx, dy, dz = qx - px, qy - py, qz - pz
     distance = math.sqrt(dx * dx + dy * dy + dz * dz)
     psi, theta = tangent_core(dx, dy, dz)  # NED: diving = nose down
-    if distance < min_distance and coincident_theta == coincident_theta:
+    if use_coincident and distance < min_distance:
         theta, psi = coincident_theta, coincident_psi
     return theta, wrap_scalar(psi), min(zeta * distance, v_max), distance  # psi: -pi -> pi
 
@@ -98,9 +99,10 @@ def path_references_core(px, py, pz, hx, hy, hz, ax, ay, az, vx, vy, vz, tangent
         lookahead: steer at path(t + lookahead_time) instead of path(t).
         along_track: v_ref = clip(|path'| + zeta (Delta . tau), 0, v_max) instead of Eq. (23)'s.
     """
-    theta, psi, v_ref, _ = pursuit_core(px, py, pz, hx, hy, hz, zeta, v_max, tangent_pitch, tangent_yaw, min_distance)
+    theta, psi, v_ref, _ = pursuit_core(px, py, pz, hx, hy, hz, zeta, v_max, True, tangent_pitch, tangent_yaw,
+                                        min_distance)
     if lookahead:  # variant: steer at a point further along the path
-        theta, psi, _, _ = pursuit_core(px, py, pz, ax, ay, az, zeta, v_max, math.nan, math.nan, min_distance)
+        theta, psi, _, _ = pursuit_core(px, py, pz, ax, ay, az, zeta, v_max, False, 0.0, 0.0, min_distance)
     if along_track:  # variant: path speed fed forward + signed along-track error
         speed = math.sqrt(vx * vx + vy * vy + vz * vz)
         along = ((hx - px) * vx + (hy - py) * vy + (hz - pz) * vz) / speed if speed > 0.0 else 0.0

@@ -98,12 +98,14 @@ def guidance(
     q = np.asarray(target_ned, dtype=float)
     if p.shape[-1:] != (3,) or q.shape[-1:] != (3,):
         raise ValueError(f"position_ned and target_ned must have shape (..., 3), got {p.shape} and {q.shape}")
-    ct, cp = (math.nan, math.nan) if coincident is None else (float(coincident[0]), float(coincident[1]))
+    use = coincident is not None
+    ct, cp = (0.0, 0.0) if coincident is None else coincident
 
-    def one(px, py, pz, qx, qy, qz):
-        return pursuit_core(px, py, pz, qx, qy, qz, zeta, v_max, ct, cp, min_distance)[:3]  # Eq. (23), D12
+    def one(px, py, pz, qx, qy, qz, ct, cp):
+        return pursuit_core(px, py, pz, qx, qy, qz, zeta, v_max, use, ct, cp, min_distance)[:3]  # Eq. (23), D12
 
-    if p.shape == (3,) and q.shape == (3,):
-        return GuidanceReference(*one(*(float(x) for x in p), *(float(x) for x in q)))
-    out = np.vectorize(one, otypes=[float] * 3)(p[..., 0], p[..., 1], p[..., 2], q[..., 0], q[..., 1], q[..., 2])
+    if p.shape == (3,) and q.shape == (3,) and np.ndim(ct) == 0 and np.ndim(cp) == 0:
+        return GuidanceReference(*one(*(float(x) for x in p), *(float(x) for x in q), float(ct), float(cp)))
+    out = np.vectorize(one, otypes=[float] * 3)(p[..., 0], p[..., 1], p[..., 2], q[..., 0], q[..., 1], q[..., 2],
+                                                ct, cp)
     return GuidanceReference(*(np.asarray(x) for x in out))
