@@ -296,18 +296,18 @@ class ClosedLoop:
                      and native_control.available() and not (python_control and native in (None, True)))
         acts = self._servo_ids + self._motor_ids
         with hydro.installed(m, self.params) as h, ExitStack() as stack:
-            loop = (_CompiledStretch(self, nb, record_every, acts)
-                    if use_block and native != "block" and h.native and not python_control
-                    and len(acts) <= native_loop.MAX_ACTS and _drive_in_range(self.config) else None)
-            if loop is not None and not loop.linear:
-                loop = None
-            if native == "loop" and loop is None:
+            compiled = (_CompiledStretch(self, nb, record_every, acts)
+                        if use_block and native != "block" and h.native and not python_control
+                        and len(acts) <= native_loop.MAX_ACTS and _drive_in_range(self.config) else None)
+            if compiled is not None and not compiled.linear:
+                compiled = None
+            if native == "loop" and compiled is None:
                 raise ValueError("native='loop' cannot run here: it needs numba, the native hydrodynamics, a sample "
                                  "time of a whole number (> 1) of physics steps, record_every a multiple of it, an "
                                  "integrator other than RK4, no Python control callback, speed/yaw output limits "
                                  "within the gait's ranges and a tail drive linear in amplitude scale and bias")
             block = (stack.enter_context(native_control.BlockControl(m, d, acts, max_rows=nb))
-                     if use_block and loop is None else None)
+                     if use_block and compiled is None else None)
             setup = time.perf_counter() - wall0
             tblock = (np.arange(nb) + 1) * self._dt
 
@@ -328,14 +328,14 @@ class ClosedLoop:
                 i = counter["i"]
                 while i < nstep and d.time - self._t_offset < t_target - 0.5 * self._dt:
                     t = d.time - self._t_offset
-                    if loop is not None and t >= self._next_sample - 1e-9:
+                    if compiled is not None and t >= self._next_sample - 1e-9:
                         # whole samples up to the next 1000-step check, the run's end or t_target
                         room = min(nstep, (i // 1000 + 1) * 1000) - i
                         if t_target < math.inf:
                             room = min(room, int(math.floor((t_target - t) / self._dt + 0.5)))
                         nsample = room // nb
                         if nsample > 0:
-                            rows = loop.run(i, nsample)
+                            rows = compiled.run(i, nsample)
                             k = counter["k"]
                             for key, (a, b) in native_loop.REC_COLUMNS.items():
                                 rec[key][k:k + len(rows)] = rows[:, a:b].reshape(rec[key][k:k + len(rows)].shape)
@@ -396,7 +396,7 @@ class _CompiledStretch:
         import mujoco
 
         self.loop, self.nb, self.record_every = loop, nb, record_every
-        m, ids, ap = loop.model, loop.ids, loop.autopilot
+        m, ids = loop.model, loop.ids
         nl = native_loop
         offs = hydro.data_field_offsets(m)
         self.iprm = iprm = np.zeros(nl.NI, dtype=np.int64)

@@ -101,7 +101,6 @@ def drop_stale_cache(stamp_name: str, sources, functions) -> None:
         functions: the cached functions (Python functions, or numba dispatchers: their ``py_func``).
     """
     import hashlib
-    from pathlib import Path
 
     from numba.core.caching import FunctionCache
 
