@@ -1,7 +1,8 @@
-"""dm-control task suite (issue 5): invariants over every task (ARCHITECTURE rule 10,
-dm_control suite/suite_test.py) and the autopilot-through-the-env cross-check with the CLI.
+"""dm-control task suite: invariants over every task (ARCHITECTURE rule 10, dm_control
+suite/suite_test.py, dm_env's EnvironmentTestMixin on every task loaded with no options),
+random targets and paths, and the autopilot-through-the-env cross-check with the CLI.
 
-Generic checks use 0.1-0.2 s episodes (environment_kwargs time_limit).
+Generic checks use 0.1-0.3 s episodes (environment_kwargs time_limit).
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from absl.testing import absltest
 from dm_control.rl import control
+from dm_env import test_utils
 
 from robofish_mj import hydro
 from robofish_mj import model as fishmodel
@@ -103,10 +106,14 @@ def test_specs_observations_rewards_time_limit(name):
         assert env.physics.time() == pytest.approx(0.1)
         assert not np.any(env.physics.data.warning.number)
         if name.startswith("track"):
-            for k in ("reference", "path_error", "reference_velocity"):
-                assert ts.observation[k].shape == (3,)
-            np.testing.assert_allclose(ts.observation["path_error"],
-                                       ts.observation["reference"] - ts.observation["position"])
+            o = ts.observation
+            for k in ("reference", "path_error", "path_error_body", "reference_velocity_body"):
+                assert o[k].shape == (3,)
+            np.testing.assert_allclose(o["path_error"], o["reference"] - o["position"])
+            to_body = env.physics.rotation_ned().T
+            np.testing.assert_allclose(o["path_error_body"], to_body @ o["path_error"], atol=1e-12)
+            np.testing.assert_allclose(o["reference_velocity_body"],
+                                       to_body @ env.task.path.velocity(env.physics.time()), atol=1e-12)
     finally:
         env.close()
 
@@ -277,8 +284,9 @@ def test_bad_options():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({}, "needs a path"),
     ({"path": 42}, "CSV file"),
+    ({"duration": 0.0}, "duration"),
+    ({"duration": math.inf}, "duration"),
     ({"path": lambda t: (t, 0.0, 0.0)}, "duration"),
     ({"path": lambda t: (t, 0.0), "duration": 5.0}, "3 coordinates"),
     ({"path": lambda t: (t, 0.0, 0.0), "duration": -1.0}, "duration"),
@@ -356,3 +364,187 @@ def test_autopilot_through_env_reproduces_cli_track_p2():
         assert r["time"][-1] == pytest.approx(cli.t[-1])
         env_rmse = metrics.rmse_3d(r["observations"]["path_error"])
         assert env_rmse == pytest.approx(cli.rmse_3d_m, rel=0.05), timing
+
+
+# --- every task loads bare: dm_env's contract and dm_control's suite_test invariants ------------
+
+def _bare_mixin_case(name):
+    class Case(test_utils.EnvironmentTestMixin, absltest.TestCase):
+        """dm_env's contract on ``tasks.load(name)`` with no options (random actions in the spec)."""
+
+        def make_object_under_test(self):
+            env = tasks.load(name)
+            self.addCleanup(env.close)
+            return env
+
+        def make_action_sequence(self):
+            return random_actions(self.object_under_test, 20)
+
+    Case.__name__ = Case.__qualname__ = f"TestEnvironmentContract_{name}"
+    return Case
+
+
+for _name in tasks.ALL_TASKS:
+    globals()[f"TestEnvironmentContract_{_name}"] = _bare_mixin_case(_name)
+del _name
+
+
+def trajectory(env, *, episodes, steps, seed=0):
+    """dm_control suite_test's step_environment: ``episodes`` resets, up to ``steps`` random actions each."""
+    rng = np.random.RandomState(seed)
+    spec = env.action_spec()
+    out = []
+    for _ in range(episodes):
+        ts = env.reset()
+        out.append(ts)
+        for _ in range(steps):
+            ts = env.step(rng.uniform(spec.minimum, spec.maximum))
+            out.append(ts)
+            if ts.last():
+                break
+    return out
+
+
+@pytest.mark.parametrize("name", tasks.ALL_TASKS)
+def test_suite_invariants_bare(name):
+    """suite_test.py on a bare load: rewards and discounts in [0, 1] (None first), observations
+    never share memory across steps, no observation element is constant over two episodes,
+    two resets start differently."""
+    env = tasks.load(name, {"random": 0})
+    try:
+        steps = trajectory(env, episodes=2, steps=30)
+        for ts in steps:
+            if ts.first():
+                assert ts.reward is None and ts.discount is None
+            else:
+                assert isinstance(ts.reward, float) and 0.0 <= ts.reward <= 1.0
+                assert isinstance(ts.discount, float) and 0.0 <= ts.discount <= 1.0
+        for a, b in zip(steps[:-1], steps[1:]):
+            for k in a.observation:
+                assert not np.may_share_memory(a.observation[k], b.observation[k]), k
+        for k in env.observation_spec():
+            stacked = np.array([ts.observation[k] for ts in steps])
+            constant = np.all(stacked == stacked[0], axis=0)
+            assert not np.any(constant), (k, constant)
+        o1, o2 = env.reset().observation, env.reset().observation
+        assert not all(np.array_equal(o1[k], o2[k]) for k in o1)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("name", tasks.ALL_TASKS)
+def test_flat_observation(name):
+    env = tasks.load(name, {"random": 0}, {"flat_observation": True, "time_limit": 0.05})
+    ref = tasks.load(name, {"random": 0}, {"time_limit": 0.05})
+    try:
+        assert set(env.observation_spec()) == {control.FLAT_OBSERVATION_KEY}
+        flat = env.reset().observation[control.FLAT_OBSERVATION_KEY]
+        parts = ref.reset().observation
+        np.testing.assert_array_equal(flat, np.concatenate([parts[k] for k in parts]))
+    finally:
+        env.close()
+        ref.close()
+
+
+# --- random targets and paths -----------------------------------------------------------------
+
+TARGETS = {
+    "swim": lambda t: [t.target_speed],
+    "heading": lambda t: [t.target_heading],
+    "dive": lambda t: [t.target_pitch, t.target_roll],
+    "track": lambda t: t.path.position(np.linspace(0.0, t.path.duration, 7)).ravel().tolist(),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TARGETS))
+def test_bare_targets_follow_the_seed(name):
+    """Same seed -> same targets / path and first observation; another seed or episode -> others."""
+    def episodes(seed, n=2):
+        env = tasks.load(name, {"random": seed}, SHORT)
+        try:
+            out = []
+            for _ in range(n):
+                o = env.reset().observation
+                out.append((TARGETS[name](env.task), np.concatenate(list(o.values()))))
+            return out
+        finally:
+            env.close()
+
+    a, b, c = episodes(5), episodes(5), episodes(6)
+    for (ta, oa), (tb, ob) in zip(a, b):
+        assert ta == tb and np.array_equal(oa, ob)
+    assert a[0][0] != c[0][0] and not np.array_equal(a[0][1], c[0][1])
+    assert a[0][0] != a[1][0]  # every episode draws anew
+
+
+def test_random_targets_in_range_and_given_targets_kept():
+    from robofish_mj.tasks import dive, swim
+
+    env = tasks.load("dive", {"random": 0}, SHORT)
+    env_s = tasks.load("swim", {"random": 0}, SHORT)
+    try:
+        for _ in range(20):
+            o = env.reset().observation
+            assert np.all(np.abs(o["target_attitude"]) <= dive.RANDOM_TILT)
+            np.testing.assert_array_equal(o["target_attitude"], [env.task.target_pitch, env.task.target_roll])
+            v = env_s.reset().observation["target_speed"][0]
+            assert swim.SPEED_RANGE[0] <= v <= swim.SPEED_RANGE[1] and v == env_s.task.target_speed
+    finally:
+        env.close()
+        env_s.close()
+    env = tasks.load("dive", {"random": 0, "pitch": 0.1}, SHORT)
+    try:
+        rolls = set()
+        for _ in range(3):
+            o = env.reset().observation
+            assert o["target_attitude"][0] == 0.1
+            rolls.add(float(o["target_attitude"][1]))
+        assert len(rolls) == 3
+    finally:
+        env.close()
+
+
+def test_random_track_duration_and_start():
+    env = tasks.load("track", {"random": 1, "duration": 3.0, **NO_NOISE})
+    try:
+        assert env._step_limit == 300
+        assert env.task.path.duration == 3.0
+        o = env.reset().observation
+        head = env.task.path.initial_heading()
+        np.testing.assert_allclose(o["position"], 0.0, atol=1e-9)
+        np.testing.assert_allclose(o["euler"][1:], [head.pitch, head.yaw], atol=1e-9)
+        np.testing.assert_allclose(o["path_error"], 0.0, atol=1e-9)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_random_path_envelope_and_consistency(seed):
+    """Every draw starts at the origin, stays in the envelope, and its position integrates its velocity."""
+    p = paths.random_path(seed, duration=60.0)
+    t = np.linspace(0.0, 70.0, 7001)  # 10 s past the end: the guidance look-ahead reads there
+    pos, vel = p.position(t), p.velocity(t)
+    np.testing.assert_array_equal(p.position(0.0), [0.0, 0.0, 0.0])
+    v_xy = np.hypot(vel[:, 0], vel[:, 1])
+    lo, hi = paths.RANDOM_SPEED
+    assert np.all(v_xy >= lo - paths.RANDOM_SPEED_SWING - 1e-12)
+    assert np.all(v_xy <= hi + paths.RANDOM_SPEED_SWING + 1e-12)
+    assert np.all(np.abs(np.arctan2(vel[:, 2], v_xy)) <= paths.RANDOM_PITCH + 1e-4)  # bounded on a 0.02 s grid
+    assert paths.RANDOM_DEPTH[0] - 1e-5 <= pos[:, 2].min() and pos[:, 2].max() <= paths.RANDOM_DEPTH[1] + 1e-5
+    psi = np.unwrap(np.arctan2(vel[:, 1], vel[:, 0]))
+    rate = np.diff(psi) / np.diff(t)
+    assert np.max(np.abs(rate)) <= paths.RANDOM_YAW_RATE * 1.01  # finite differences of the exact yaw
+    # central differences of the position against the exact velocity (cubic Hermite through it)
+    fd = (p.position(t[1:-1] + 1e-4) - p.position(t[1:-1] - 1e-4)) / 2e-4
+    np.testing.assert_allclose(fd, vel[1:-1], atol=2e-5)
+
+
+def test_random_path_seeding_and_validation():
+    a, b, c = paths.random_path(3), paths.random_path(np.random.RandomState(3)), paths.random_path(4)
+    t = np.linspace(0.0, 60.0, 101)
+    np.testing.assert_array_equal(a.position(t), b.position(t))
+    assert not np.allclose(a.position(t), c.position(t))
+    g1, g2 = paths.random_path(np.random.default_rng(9)), paths.random_path(np.random.default_rng(9))
+    np.testing.assert_array_equal(g1.velocity(t), g2.velocity(t))
+    with pytest.raises(ValueError, match="duration"):
+        paths.random_path(0, duration=-1.0)

@@ -1,7 +1,7 @@
-"""Reference paths: the paper's P1 and P2 (SPEC D13), user callables and CSV files.
+"""Reference paths: the paper's P1 and P2 (SPEC D13), user callables, CSV files and random paths.
 
 Frame: earth NED (x north/forward, y east/starboard, z down = depth), metres,
-time in seconds from 0. NumPy only.
+time in seconds from 0. NumPy (SciPy integrates the random paths' heading).
 
 A :class:`Path` maps time to a reference point: ``position(t)`` has shape
 ``t.shape + (3,)``. The analytic paths extend naturally beyond ``duration``;
@@ -33,7 +33,9 @@ __all__ = [
     "from_csv",
     "PATHS",
     "get_path",
+    "random_path",
     "CSV_COLUMNS",
+    "RANDOM_PATH_DURATION",
 ]
 
 CSV_COLUMNS = ("t", "x", "y", "z")
@@ -341,6 +343,111 @@ def from_csv(file, *, name: str | None = None) -> Path:
                 f"previous t = {float(t[r - 1]):g} s; t must be strictly increasing"
             )
     return from_samples(t, values[:, 1:], name=label)
+
+
+# --- random paths -------------------------------------------------------------------
+
+RANDOM_PATH_DURATION = 60.0  # s, default length of a random path (as P1)
+# The envelope a random path stays in (NED, SI). Speeds, turn rates and depths are those the
+# closed loop reaches on P1 / P2 (docs/validation.md) with margin, not limits of the fish.
+RANDOM_SPEED = (0.15, 0.30)  # m/s, range of the mean horizontal speed
+RANDOM_SPEED_SWING = 0.05  # m/s, largest sinusoidal swing about the mean speed
+RANDOM_YAW_RATE = 0.2  # rad/s, largest |d psi / dt| (P2 turns at 0.1 rad/s)
+RANDOM_PITCH = math.radians(15.0)  # rad, largest path slope |atan(v_z / v_xy)|
+RANDOM_DEPTH = (-1.0, 3.0)  # m, depth range relative to the start (P1 ends 3 m down)
+_RANDOM_PAD = 10.0  # s, the path is integrated this far past its duration (guidance look-ahead)
+_RANDOM_DT = 0.02  # s, integration grid
+
+
+def random_path(random=None, *, duration: float = RANDOM_PATH_DURATION, name: str = "random") -> Path:
+    """A smooth random 3-D path from the origin, drawn from ``random``.
+
+    The horizontal speed is a mean in ``RANDOM_SPEED`` plus a slow sinusoid;
+    the yaw psi(t) = psi_0 + r_h t (a helix, half of the paths) + a sinusoidal
+    weave + 0-3 smooth turns of up to +-90 deg (tanh steps of 2-6 s), scaled
+    so |d psi/dt| <= ``RANDOM_YAW_RATE``; the depth z(t) = c t + D (sin(w t +
+    phi) - sin phi), a ramp plus a sinusoid, scaled so the slope stays within
+    ``RANDOM_PITCH`` and the depth within ``RANDOM_DEPTH``. The velocity is
+    exact; x, y are the velocity integrated on a 0.02 s grid (Simpson) and
+    interpolated by cubic Hermite splines through the exact velocities. Past
+    ``duration`` + 10 s the path goes on straight.
+
+    Args:
+        random: a numpy ``RandomState`` or ``Generator`` (only ``uniform`` is drawn),
+            an int seed, or None (fresh entropy). Same state -> the same path.
+        duration: path length (s), > 0.
+        name: label.
+
+    Returns:
+        A :class:`Path` starting at (0, 0, 0) NED.
+    """
+    from scipy.integrate import cumulative_simpson
+    from scipy.interpolate import CubicHermiteSpline
+
+    check_range("random path duration", duration, 0.0, None, lo_open=True, unit="s")
+    rng = random if hasattr(random, "uniform") else np.random.RandomState(random)
+    u = rng.uniform
+    # horizontal speed
+    v_mean, v_swing = u(*RANDOM_SPEED), u(0.0, RANDOM_SPEED_SWING)
+    w_v, ph_v = u(0.05, 0.3), u(-math.pi, math.pi)
+    # yaw: helix rate, weave, turns (amplitudes scaled together below)
+    psi0 = u(-math.pi, math.pi)
+    r_h = u(-0.1, 0.1) if u(0.0, 1.0) < 0.5 else 0.0
+    a_w, w_w, ph_w = u(0.0, math.radians(25.0)), u(0.1, 0.6), u(-math.pi, math.pi)
+    n_turns = int(u(0.0, 4.0))
+    turns = [(u(-math.pi / 2, math.pi / 2), u(0.1, 0.9) * duration, u(2.0, 6.0)) for _ in range(n_turns)]
+    # depth: ramp + sinusoid
+    c, w_z, ph_z = u(-0.03, 0.05), u(0.05, 0.3), u(-math.pi, math.pi)
+    d_z = u(0.0, 1.0) * 0.04 / w_z
+
+    t_grid = np.arange(0.0, duration + _RANDOM_PAD + _RANDOM_DT / 2, _RANDOM_DT)
+    t_end = float(t_grid[-1])
+
+    def yaw_rate(t, k=1.0):
+        r = r_h + a_w * w_w * np.cos(w_w * t + ph_w)
+        for delta, tc, tau in turns:
+            r = r + delta / (2.0 * tau) / np.cosh((t - tc) / tau) ** 2
+        return k * r
+
+    def speed_h(t):
+        return v_mean + v_swing * np.sin(w_v * t + ph_v)
+
+    k_yaw = min(1.0, RANDOM_YAW_RATE / max(float(np.max(np.abs(yaw_rate(t_grid)))), 1e-12))
+
+    def yaw(t):
+        s = r_h * t + a_w * (np.sin(w_w * t + ph_w) - math.sin(ph_w))
+        for delta, tc, tau in turns:
+            s = s + 0.5 * delta * (np.tanh((t - tc) / tau) - math.tanh(-tc / tau))
+        return psi0 + k_yaw * s
+
+    z_raw = c * t_grid + d_z * (np.sin(w_z * t_grid + ph_z) - math.sin(ph_z))
+    w_raw = c + d_z * w_z * np.cos(w_z * t_grid + ph_z)
+    k_z = min(1.0, math.tan(RANDOM_PITCH) / max(float(np.max(np.abs(w_raw) / speed_h(t_grid))), 1e-12))
+    lo, hi = RANDOM_DEPTH
+    if np.min(z_raw) < 0.0:
+        k_z = min(k_z, lo / float(np.min(z_raw)))  # both < 0
+    if np.max(z_raw) > 0.0:
+        k_z = min(k_z, hi / float(np.max(z_raw)))
+
+    def velocity_exact(t):
+        psi, v = yaw(t), speed_h(t)
+        return np.stack([v * np.cos(psi), v * np.sin(psi), k_z * (c + d_z * w_z * np.cos(w_z * t + ph_z))], axis=-1)
+
+    v_grid = velocity_exact(t_grid)
+    xy = cumulative_simpson(v_grid[:, :2], x=t_grid, axis=0, initial=0.0)
+    spline = CubicHermiteSpline(t_grid, xy, v_grid[:, :2], axis=0)
+
+    def vel(t):
+        return velocity_exact(np.clip(_as_time(t), 0.0, t_end))
+
+    def pos(t):
+        t = _as_time(t)
+        tc = np.clip(t, 0.0, t_end)
+        z = k_z * (c * tc + d_z * (np.sin(w_z * tc + ph_z) - math.sin(ph_z)))
+        p = np.concatenate([spline(tc), z[..., None]], axis=-1)
+        return p + (t - tc)[..., None] * velocity_exact(tc)
+
+    return Path(name, float(duration), pos, vel)
 
 
 # --- registry -----------------------------------------------------------------------

@@ -5,11 +5,15 @@
     traj = tasks.run(env, tasks.autopilot_policy(env))
     env.close()   # releases the hydrodynamics callback
 
-Tasks (one module per family): ``swim`` (hold 0.2 m/s), ``heading`` (turn to
-30 deg), ``dive`` (pitch -15 deg, roll +10 deg with the ballast), ``track_p1``,
-``track_p2`` and ``track`` (task_kwargs["path"]: CSV file, "p1"/"p2", Path, or
-a callable with task_kwargs["duration"]). Default time limits: 40 s for the
-set-point tasks, 60 / 64 s for P1 / P2, the path's duration for ``track``.
+Tasks (one module per family): ``swim`` (hold a speed), ``heading`` (turn to
+and hold a heading), ``dive`` (pitch and roll with the ballast), ``track_p1``,
+``track_p2`` and ``track`` (a new smooth random path every episode, or
+task_kwargs["path"]: CSV file, "p1"/"p2", Path, or a callable with
+task_kwargs["duration"]). Every task loads with no options: targets left out
+(speed, heading, pitch, roll, path) are drawn every episode from the task's
+random state (task_kwargs["random"]), so the same seed gives the same targets
+and paths. Default time limits: 40 s for the set-point tasks, 60 / 64 s for
+P1 / P2, the path's duration for ``track`` (60 s for random paths).
 Actions, timing and noise: see ``robofish_mj.tasks.base``; read-outs:
 ``robofish_mj.tasks.physics.Physics``.
 """

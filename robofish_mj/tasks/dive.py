@@ -3,7 +3,9 @@
 From rest at the origin heading north (plus noise). The autopilot's reference
 run cruises slowly (0.1 m/s, ``closedloop.TILT_STEP_SPEED``): at hover the
 pitch pendulum is almost undamped. Reward: the product of two tolerances, 1
-while pitch and roll are both within +-2 deg of their targets.
+while pitch and roll are both within +-2 deg of their targets. A target left
+out (``pitch`` / ``roll`` None, the default) is drawn every episode from the
+task's random state, uniform in +-``RANDOM_TILT`` (20 deg, Table 2's largest).
 """
 
 from __future__ import annotations
@@ -18,10 +20,11 @@ from ..params import FishParams
 from .base import SUITE, FishTask, make_environment
 from .swim import _noise, check_speed
 
-__all__ = ["Dive", "dive", "DEFAULT_PITCH", "DEFAULT_ROLL", "TIME_LIMIT"]
+__all__ = ["Dive", "dive", "DEFAULT_PITCH", "DEFAULT_ROLL", "RANDOM_TILT", "TIME_LIMIT"]
 
-DEFAULT_PITCH = math.radians(-15.0)  # rad, NED: negative = nose down
+DEFAULT_PITCH = math.radians(-15.0)  # rad, NED: negative = nose down (Table 2's pitch step)
 DEFAULT_ROLL = math.radians(10.0)  # rad, positive = starboard down
+RANDOM_TILT = math.radians(20.0)  # rad, random targets are uniform in +-RANDOM_TILT (Table 2: roll 20 deg)
 CRUISE_SPEED = 0.1  # m/s, slow swim while tilting (closedloop.TILT_STEP_SPEED)
 TILT_LIMIT = math.radians(45.0)  # rad, largest target
 TIME_LIMIT = 40.0  # s
@@ -30,17 +33,31 @@ TILT_MARGIN = math.radians(15.0)  # rad
 
 
 class Dive(FishTask):
-    """Reach ``pitch`` and ``roll`` (rad). Observations add target_attitude [pitch, roll] (rad),
-    attitude_error = target - [pitch, roll] (rad) and target_speed (the cruise speed, m/s)."""
+    """Reach ``pitch`` and ``roll`` (rad; None: drawn every episode in +-``RANDOM_TILT``).
 
-    def __init__(self, *, pitch: float = DEFAULT_PITCH, roll: float = DEFAULT_ROLL, speed: float = CRUISE_SPEED,
+    Observations add target_attitude [pitch, roll] (rad) and attitude_error =
+    target - [pitch, roll] (rad). ``speed`` (m/s) is the autopilot policy's
+    cruise speed; the reward does not use it.
+    """
+
+    def __init__(self, *, pitch: float | None = None, roll: float | None = None, speed: float = CRUISE_SPEED,
                  **kwargs) -> None:
         for name, v in (("pitch", pitch), ("roll", roll)):
-            if not isinstance(v, (int, float)) or not abs(float(v)) <= TILT_LIMIT:
+            if v is not None and (not isinstance(v, (int, float)) or not abs(float(v)) <= TILT_LIMIT):
                 raise ValueError(f"{name} must be an angle within +-{TILT_LIMIT:.4f} rad (45 deg), got {v!r}")
-        self.target_pitch, self.target_roll = float(pitch), float(roll)
+        self.random_pitch, self.random_roll = pitch is None, roll is None
+        self.target_pitch = DEFAULT_PITCH if pitch is None else float(pitch)
+        self.target_roll = DEFAULT_ROLL if roll is None else float(roll)
         self.target_speed = check_speed("speed", speed)
         super().__init__(**kwargs)
+
+    def initialize_episode(self, physics) -> None:
+        """New random targets (those left None), then the common start."""
+        if self.random_pitch:
+            self.target_pitch = float(self.random.uniform(-RANDOM_TILT, RANDOM_TILT))
+        if self.random_roll:
+            self.target_roll = float(self.random.uniform(-RANDOM_TILT, RANDOM_TILT))
+        super().initialize_episode(physics)
 
     def attitude_error(self, physics) -> list[float]:
         roll, pitch, _ = physics.euler_ned()
@@ -48,7 +65,7 @@ class Dive(FishTask):
 
     def task_observations(self, physics) -> OrderedDict:
         return OrderedDict(target_attitude=[self.target_pitch, self.target_roll],
-                           attitude_error=self.attitude_error(physics), target_speed=[self.target_speed])
+                           attitude_error=self.attitude_error(physics))
 
     def get_reward(self, physics) -> float:
         ep, er = self.attitude_error(physics)
@@ -57,10 +74,10 @@ class Dive(FishTask):
 
 
 @SUITE.add("setpoint")
-def dive(*, pitch: float = DEFAULT_PITCH, roll: float = DEFAULT_ROLL, speed: float = CRUISE_SPEED,
+def dive(*, pitch: float | None = None, roll: float | None = None, speed: float = CRUISE_SPEED,
          action: str = "command", random=None, params: FishParams | None = None,
          position_noise: float | None = None, heading_noise: float | None = None, environment_kwargs=None):
-    """Tilt to ``pitch`` / ``roll`` (rad; default -15 deg / +10 deg) with the ballast; 40 s by default."""
+    """Tilt to ``pitch`` / ``roll`` (rad; default: random targets every episode) with the ballast; 40 s by default."""
     task = Dive(pitch=pitch, roll=roll, speed=speed, action=action, random=random,
                 **_noise(position_noise, heading_noise))
     return make_environment(task, params=params, time_limit=TIME_LIMIT, environment_kwargs=environment_kwargs)

@@ -4,6 +4,8 @@ From rest at the origin heading north (plus noise); the autopilot's reference
 run swims at 0.2 m/s meanwhile (D15). The reward is 1 while the yaw is within
 +-5 deg of the target: the tail beat alone swings the head by up to +-14 deg
 at 2.857 Hz, so a tighter band is met only at the beat's zero crossings.
+With no ``heading`` option every episode draws its target from the task's
+random state, uniform in [-pi, pi).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from .swim import _noise, check_speed
 
 __all__ = ["Heading", "heading", "DEFAULT_HEADING", "TIME_LIMIT"]
 
-DEFAULT_HEADING = math.radians(30.0)  # rad, NED yaw (clockwise from north seen from above)
+DEFAULT_HEADING = math.radians(30.0)  # rad, NED yaw (clockwise from north seen from above), D15's step
 CRUISE_SPEED = 0.2  # m/s, speed held during the turn (D15)
 TIME_LIMIT = 40.0  # s (D15)
 HEADING_BOUND = math.radians(5.0)  # rad, full-reward half-band
@@ -28,22 +30,31 @@ HEADING_MARGIN = math.radians(30.0)  # rad, reward falls to 0.1 this far outside
 
 
 class Heading(FishTask):
-    """Turn to ``heading`` (rad, NED) and hold it. Observations add target_heading (rad),
-    heading_error = wrap(target - yaw) (rad) and target_speed (m/s, the cruise speed)."""
+    """Turn to ``heading`` (rad, NED; None: drawn every episode in [-pi, pi)) and hold it.
 
-    def __init__(self, *, heading: float = DEFAULT_HEADING, speed: float = CRUISE_SPEED, **kwargs) -> None:
-        if not isinstance(heading, (int, float)) or not abs(float(heading)) <= math.pi:
+    Observations add target_heading (rad) and heading_error = wrap(target - yaw) (rad).
+    ``speed`` (m/s) is the cruise speed of the autopilot policy; the reward does not use it.
+    """
+
+    def __init__(self, *, heading: float | None = None, speed: float = CRUISE_SPEED, **kwargs) -> None:
+        if heading is not None and (not isinstance(heading, (int, float)) or not abs(float(heading)) <= math.pi):
             raise ValueError(f"heading must be an angle in [-pi, pi] rad, got {heading!r}")
-        self.target_heading = float(heading)
+        self.random_target = heading is None
+        self.target_heading = DEFAULT_HEADING if heading is None else float(heading)
         self.target_speed = check_speed("speed", speed)
         super().__init__(**kwargs)
+
+    def initialize_episode(self, physics) -> None:
+        """A new random target (with ``heading=None``), then the common start."""
+        if self.random_target:
+            self.target_heading = float(self.random.uniform(-math.pi, math.pi))
+        super().initialize_episode(physics)
 
     def heading_error(self, physics) -> float:
         return float(wrap_angle(self.target_heading - physics.euler_ned()[2]))
 
     def task_observations(self, physics) -> OrderedDict:
-        return OrderedDict(target_heading=[self.target_heading], heading_error=[self.heading_error(physics)],
-                           target_speed=[self.target_speed])
+        return OrderedDict(target_heading=[self.target_heading], heading_error=[self.heading_error(physics)])
 
     def get_reward(self, physics) -> float:
         return float(rewards.tolerance(self.heading_error(physics), bounds=(-HEADING_BOUND, HEADING_BOUND),
@@ -51,10 +62,13 @@ class Heading(FishTask):
 
 
 @SUITE.add("setpoint")
-def heading(*, heading: float = DEFAULT_HEADING, speed: float = CRUISE_SPEED, action: str = "command", random=None,
+def heading(*, heading: float | None = None, speed: float = CRUISE_SPEED, action: str = "command", random=None,
             params: FishParams | None = None, position_noise: float | None = None,
             heading_noise: float | None = None, environment_kwargs=None):
-    """Turn from north to ``heading`` (rad, default 30 deg) while cruising at ``speed``; 40 s by default."""
+    """Turn from north to ``heading`` (rad; default: a random target every episode); 40 s by default.
+
+    ``speed`` (m/s) is the autopilot policy's cruise speed meanwhile.
+    """
     task = Heading(heading=heading, speed=speed, action=action, random=random,
                    **_noise(position_noise, heading_noise))
     return make_environment(task, params=params, time_limit=TIME_LIMIT, environment_kwargs=environment_kwargs)

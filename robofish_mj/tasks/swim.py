@@ -2,6 +2,8 @@
 
 The fish starts at rest at the origin heading north (plus the seeded noise);
 the reward is 1 while the surge speed u is within +-0.02 m/s of the target.
+With no ``speed`` option every episode draws its target from the task's
+random state, uniform in ``SPEED_RANGE`` (Table 1's 0.1-0.4 m/s).
 """
 
 from __future__ import annotations
@@ -13,9 +15,10 @@ from dm_control.utils import rewards
 from ..params import FishParams
 from .base import SUITE, FishTask, make_environment
 
-__all__ = ["Swim", "swim", "DEFAULT_SPEED", "TIME_LIMIT"]
+__all__ = ["Swim", "swim", "DEFAULT_SPEED", "SPEED_RANGE", "TIME_LIMIT"]
 
-DEFAULT_SPEED = 0.2  # m/s, target surge speed (D15's yaw-run speed; Table 1 speed steps use 0.1-0.4)
+DEFAULT_SPEED = 0.2  # m/s, the autopilot's reference speed (D15's yaw-run speed)
+SPEED_RANGE = (0.1, 0.4)  # m/s, random targets (Table 1's speed steps)
 MAX_SPEED = 0.45  # m/s, v_ref saturation (D12)
 TIME_LIMIT = 40.0  # s, Table 1 runs (D15)
 SPEED_BOUND = 0.02  # m/s, half-width of the full-reward band
@@ -29,11 +32,21 @@ def check_speed(name: str, v) -> float:
 
 
 class Swim(FishTask):
-    """Hold surge speed ``speed`` (m/s). Observations add target_speed and speed_error = target - u (m/s)."""
+    """Hold surge speed ``speed`` (m/s; None: drawn every episode in ``SPEED_RANGE``).
 
-    def __init__(self, *, speed: float = DEFAULT_SPEED, **kwargs) -> None:
-        self.target_speed = check_speed("speed", speed)
+    Observations add target_speed and speed_error = target - u (m/s).
+    """
+
+    def __init__(self, *, speed: float | None = None, **kwargs) -> None:
+        self.random_target = speed is None
+        self.target_speed = DEFAULT_SPEED if speed is None else check_speed("speed", speed)
         super().__init__(**kwargs)
+
+    def initialize_episode(self, physics) -> None:
+        """A new random target (with ``speed=None``), then the common start."""
+        if self.random_target:
+            self.target_speed = float(self.random.uniform(*SPEED_RANGE))
+        super().initialize_episode(physics)
 
     def task_observations(self, physics) -> OrderedDict:
         u = physics.surge_speed()
@@ -46,9 +59,9 @@ class Swim(FishTask):
 
 
 @SUITE.add("setpoint")
-def swim(*, speed: float = DEFAULT_SPEED, action: str = "command", random=None, params: FishParams | None = None,
+def swim(*, speed: float | None = None, action: str = "command", random=None, params: FishParams | None = None,
          position_noise: float | None = None, heading_noise: float | None = None, environment_kwargs=None):
-    """Swim from rest and hold ``speed`` (m/s); 40 s by default."""
+    """Swim from rest and hold ``speed`` (m/s; default: a random target every episode); 40 s by default."""
     task = Swim(speed=speed, action=action, random=random, **_noise(position_noise, heading_noise))
     return make_environment(task, params=params, time_limit=TIME_LIMIT, environment_kwargs=environment_kwargs)
 

@@ -4,11 +4,17 @@ The fish starts on the path's first point, heading along its initial tangent
 (``Path.initial_heading``), at the reference speed |path velocity(0)| (capped
 at v_max = 0.45 m/s, D12), plus the seeded noise; the gait has no start-up ramp
 (as ``closedloop.run_track``). Observations add the reference point path(t)
-(NED, m), the path error = reference - position (NED, m) and the reference
-velocity (NED, m/s). Reward: 1 within 5 cm of the reference point, falling
-to 0.1 at 0.5 m.
+(``reference``, NED, m), the path error = reference - position in NED
+(``path_error``, m) and in the body frame (``path_error_body``: forward,
+starboard, down, m), and the reference velocity in the body frame
+(``reference_velocity_body``, m/s). Reward: 1 within 5 cm of the reference
+point, falling to 0.1 at 0.5 m.
 
-``track`` takes task_kwargs["path"]: a CSV file (columns t,x,y,z, NED m; see
+``track`` with no options draws a new smooth random path every episode from
+the task's random state (``control.paths.random_path``: speeds, turns, slopes
+and depths within the envelope P1 and P2 span; task_kwargs["duration"] sets
+its length, default 60 s); the same seed gives the same paths. Or it takes
+task_kwargs["path"]: a CSV file (columns t,x,y,z, NED m; see
 ``control.paths.from_csv``), "p1" / "p2", a ``control.paths.Path``, or a
 callable f(t) -> (x, y, z) NED (m) together with task_kwargs["duration"] (s).
 The time limit defaults to the path's duration.
@@ -34,18 +40,30 @@ ERROR_BOUND = 0.05  # m, full-reward radius around the reference point
 ERROR_MARGIN = 0.5  # m
 
 
-def resolve_path(path, duration=None) -> paths.Path:
+def _check_duration(duration) -> float:
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not math.isfinite(duration) \
+            or duration <= 0:
+        raise ValueError(f"task_kwargs['duration'] must be a number of seconds > 0, got {duration!r}")
+    return float(duration)
+
+
+def resolve_path(path, duration=None) -> paths.Path | None:
     """A :class:`control.paths.Path` from what ``track`` accepts (see the module docstring).
 
+    None for ``path=None``: the task draws a random path every episode.
+
     Raises:
-        ValueError: a missing or malformed path, a callable without a duration,
+        ValueError: a malformed path, a callable without a duration,
             or a duration given for a path that has its own.
         FileNotFoundError: a CSV file that does not exist.
     """
     hint = ("task_kwargs['path'] must be a CSV file (columns t,x,y,z, NED m), 'p1', 'p2', a "
-            "robofish_mj.control.paths.Path, or a callable f(t) -> (x, y, z) NED m with task_kwargs['duration'] (s)")
+            "robofish_mj.control.paths.Path, or a callable f(t) -> (x, y, z) NED m with task_kwargs['duration'] (s); "
+            "leave it out for a random path every episode")
     if path is None:
-        raise ValueError(f"the track task needs a path: {hint}")
+        if duration is not None:
+            _check_duration(duration)
+        return None
     if isinstance(path, paths.Path) or isinstance(path, (str, os.PathLike)):
         if duration is not None:
             raise ValueError(f"task_kwargs['duration'] is only for a callable path; {path!r} has its own duration")
@@ -53,9 +71,7 @@ def resolve_path(path, duration=None) -> paths.Path:
     if callable(path):
         if duration is None:
             raise ValueError(f"a callable path needs task_kwargs['duration'] (s, > 0); {hint}")
-        if not isinstance(duration, (int, float)) or not math.isfinite(duration) or duration <= 0:
-            raise ValueError(f"task_kwargs['duration'] must be a number of seconds > 0, got {duration!r}")
-        p = paths.from_callable(path, float(duration), name=getattr(path, "__name__", "callable"))
+        p = paths.from_callable(path, _check_duration(duration), name=getattr(path, "__name__", "callable"))
         p0 = p.position(0.0)
         if not np.all(np.isfinite(p0)):
             raise ValueError(f"path function {p.name!r} is not finite at t = 0: {p0.tolist()}")
@@ -64,13 +80,27 @@ def resolve_path(path, duration=None) -> paths.Path:
 
 
 class Track(FishTask):
-    """Follow ``path`` (a :class:`control.paths.Path`)."""
+    """Follow ``path`` (a :class:`control.paths.Path`), or a new random path every episode.
 
-    def __init__(self, *, path: paths.Path, **kwargs) -> None:
-        if not isinstance(path, paths.Path):
-            raise ValueError(f"path must be a robofish_mj.control.paths.Path, got {type(path).__name__}")
-        self.path = path
+    Args:
+        path: the path; None draws ``control.paths.random_path(self.random, duration=duration)``
+            at every episode start (before the initial-state noise).
+        duration: length of the random paths (s); only with ``path=None``.
+    """
+
+    def __init__(self, *, path: paths.Path | None, duration: float = paths.RANDOM_PATH_DURATION, **kwargs) -> None:
+        if path is not None and not isinstance(path, paths.Path):
+            raise ValueError(f"path must be a robofish_mj.control.paths.Path or None, got {type(path).__name__}")
+        self.random_paths = path is None
+        self.duration = float(duration) if path is None else path.duration  # s
         super().__init__(**kwargs)
+        self.path = path if path is not None else paths.random_path(self.random, duration=self.duration)
+
+    def initialize_episode(self, physics) -> None:
+        """A new random path (with ``path=None``), then the common start on its first point."""
+        if self.random_paths:
+            self.path = paths.random_path(self.random, duration=self.duration)
+        super().initialize_episode(physics)
 
     def initial_pose(self, physics):
         head = self.path.initial_heading()
@@ -88,8 +118,10 @@ class Track(FishTask):
     def task_observations(self, physics) -> OrderedDict:
         t = physics.time()
         ref = self.path.position(t)
-        return OrderedDict(reference=ref, path_error=ref - physics.position_ned(),
-                           reference_velocity=self.path.velocity(t))
+        err = ref - physics.position_ned()
+        to_body = physics.rotation_ned().T  # earth NED -> body (forward, starboard, down)
+        return OrderedDict(reference=ref, path_error=err, path_error_body=to_body @ err,
+                           reference_velocity_body=to_body @ self.path.velocity(t))
 
     def get_reward(self, physics) -> float:
         e = float(np.linalg.norm(self.path_error(physics)))
@@ -97,13 +129,15 @@ class Track(FishTask):
                                        value_at_margin=0.1))
 
 
-def _track_env(pth: paths.Path, *, action, random, params, position_noise, heading_noise, environment_kwargs):
+def _track_env(pth: paths.Path | None, *, action, random, params, position_noise, heading_noise, environment_kwargs,
+               duration: float | None = None):
     p = (params or DEFAULT)
     if not isinstance(p, FishParams):
         raise ValueError(f"params must be a robofish_mj.params.FishParams, got {type(p).__name__}")
     p = p.replace(gait__ramp_time=0.0)  # starts at reference speed: no start-up ramp (closedloop.run_track)
-    task = Track(path=pth, action=action, random=random, **_noise(position_noise, heading_noise))
-    return make_environment(task, params=p, time_limit=pth.duration, environment_kwargs=environment_kwargs)
+    length = pth.duration if pth is not None else (duration or paths.RANDOM_PATH_DURATION)
+    task = Track(path=pth, duration=length, action=action, random=random, **_noise(position_noise, heading_noise))
+    return make_environment(task, params=p, time_limit=length, environment_kwargs=environment_kwargs)
 
 
 @SUITE.add("tracking")
@@ -126,7 +160,7 @@ def track_p2(*, action: str = "command", random=None, params: FishParams | None 
 def track(*, path=None, duration: float | None = None, action: str = "command", random=None,
           params: FishParams | None = None, position_noise: float | None = None,
           heading_noise: float | None = None, environment_kwargs=None):
-    """A user path (see the module docstring); the path's duration by default."""
+    """A random path every episode, or a user path (see the module docstring); the path's duration by default."""
     return _track_env(resolve_path(path, duration), action=action, random=random, params=params,
                       position_noise=position_noise, heading_noise=heading_noise,
-                      environment_kwargs=environment_kwargs)
+                      environment_kwargs=environment_kwargs, duration=duration)
