@@ -43,7 +43,14 @@ from .swim import GAITS, DivergenceError, FishState
 from .swim import open_loop_controls as swim_open_loop_controls
 from .trajectory import Trajectory
 
-__all__ = ["FishRun", "simulate", "open_loop_controls", "fish_mass"]
+__all__ = ["FishRun", "simulate", "open_loop_controls", "fish_mass", "head_yaw_rms_deg", "max_abs_joint_deg",
+           "failed_summary", "FAILED_KEYS"]
+
+# The metrics of a summary that are NaN for a fish that diverged (errors="record").
+FAILED_KEYS = (
+    "surge_speed_mps", "mean_speed_mps", "mean_thrust_N", "strouhal", "tail_amplitude_m", "mean_power_W",
+    "cost_of_transport", "max_abs_roll_deg", "max_abs_pitch_deg", "head_yaw_rms_deg", "max_abs_joint_deg",
+)
 
 
 @dataclass
@@ -56,7 +63,9 @@ class FishRun:
         amplitude_scale: multiplies the gait's joint amplitudes (-).
         trajectory: the NED trajectory (None if it diverged and errors="record").
         summary: ``Trajectory.summary()`` plus "mean_power_W" (net tail-actuator
-            power), "cost_of_transport" (-) and "mass_kg"; empty if it diverged.
+            power), "cost_of_transport" (-), "mass_kg", "head_yaw_rms_deg"
+            (:func:`head_yaw_rms_deg`) and "max_abs_joint_deg"
+            (:func:`max_abs_joint_deg`); NaN metrics (FAILED_KEYS) if it diverged.
         power: net tail-actuator power per sample (W), (n,).
         error: why it failed (errors="record"), else None.
     """
@@ -102,6 +111,41 @@ def _broadcast(name: str, value, n: int) -> list:
     return seq
 
 
+def batch_inputs(params, gaits, amplitude_scales, duration, record_every, errors) -> tuple[list, list, list, float]:
+    """Check and broadcast :func:`simulate`'s inputs (shared by every batch backend).
+
+    Returns:
+        (params, gaits, amplitude_scales, duration): three lists of the batch size and the duration (s).
+
+    Raises:
+        ValueError: what is wrong and what is allowed.
+    """
+    plist = params if isinstance(params, (list, tuple)) else [params]
+    plist = [p or DEFAULT for p in plist]
+    for p in plist:
+        if not isinstance(p, FishParams):
+            raise ValueError(f"params must be robofish_mj.params.FishParams, got {type(p).__name__}")
+    glist = gaits if isinstance(gaits, (list, tuple)) else [gaits]
+    alist = amplitude_scales if isinstance(amplitude_scales, (list, tuple)) else [amplitude_scales]
+    nbatch = max(len(plist), len(glist), len(alist))
+    if nbatch < 1:
+        raise ValueError("the batch is empty: give at least one params, gait and amplitude scale")
+    plist, glist, alist = (_broadcast(n, v, nbatch) for n, v in (("params", plist), ("gaits", glist), ("amplitude_scales", alist)))
+    for g in glist:
+        if g not in GAITS:
+            raise ValueError(f"gait must be one of {', '.join(GAITS)}; got {g!r}")
+    alist = [check_range("amplitude_scale", a, 0.0, 5.0) for a in alist]
+    duration = check_range("duration", duration, 0.0, 3600.0, lo_open=True, unit="s")
+    if not (isinstance(record_every, int) and record_every >= 1):
+        raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+    if errors not in ("raise", "record"):
+        raise ValueError(f"errors must be 'raise' or 'record', got {errors!r}")
+    dts = {p.timestep for p in plist}
+    if len(dts) != 1:
+        raise ValueError(f"all fish of a batch need the same timestep, got {sorted(dts)} s")
+    return plist, glist, alist, duration
+
+
 def simulate(
     params: FishParams | list | tuple | None = None,
     *,
@@ -139,29 +183,8 @@ def simulate(
     import mujoco
     from mujoco import rollout
 
-    plist = params if isinstance(params, (list, tuple)) else [params]
-    plist = [p or DEFAULT for p in plist]
-    for p in plist:
-        if not isinstance(p, FishParams):
-            raise ValueError(f"params must be robofish_mj.params.FishParams, got {type(p).__name__}")
-    glist = gaits if isinstance(gaits, (list, tuple)) else [gaits]
-    alist = amplitude_scales if isinstance(amplitude_scales, (list, tuple)) else [amplitude_scales]
-    nbatch = max(len(plist), len(glist), len(alist))
-    if nbatch < 1:
-        raise ValueError("the batch is empty: give at least one params, gait and amplitude scale")
-    plist, glist, alist = (_broadcast(n, v, nbatch) for n, v in (("params", plist), ("gaits", glist), ("amplitude_scales", alist)))
-    for g in glist:
-        if g not in GAITS:
-            raise ValueError(f"gait must be one of {', '.join(GAITS)}; got {g!r}")
-    alist = [check_range("amplitude_scale", a, 0.0, 5.0) for a in alist]
-    duration = check_range("duration", duration, 0.0, 3600.0, lo_open=True, unit="s")
-    if not (isinstance(record_every, int) and record_every >= 1):
-        raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
-    if errors not in ("raise", "record"):
-        raise ValueError(f"errors must be 'raise' or 'record', got {errors!r}")
-    dts = {p.timestep for p in plist}
-    if len(dts) != 1:
-        raise ValueError(f"all fish of a batch need the same timestep, got {sorted(dts)} s")
+    plist, glist, alist, duration = batch_inputs(params, gaits, amplitude_scales, duration, record_every, errors)
+    nbatch = len(plist)
 
     # one model per distinct params (compiled before the callback is installed)
     models: dict = {}
@@ -209,7 +232,7 @@ def simulate(
                 if errors == "raise":
                     raise DivergenceError(f"fish {i} (gait {g}, amplitude x{a:g}): {exc}") from None
                 run.error = str(exc)
-                run.summary = {k: math.nan for k in ("surge_speed_mps", "mean_thrust_N", "strouhal", "cost_of_transport")}
+                run.summary = failed_summary()
             runs.append(run)
     return runs
 
@@ -291,6 +314,32 @@ def _reconstruct(m, p, h, init, states, ctrl, every, spec):
     return traj, power
 
 
+def failed_summary() -> dict:
+    """The summary of a fish that did not finish: NaN for every metric of FAILED_KEYS."""
+    return {k: math.nan for k in FAILED_KEYS}
+
+
+def head_yaw_rms_deg(traj: Trajectory) -> float:
+    """Head yaw oscillation (deg): RMS of the head's yaw about its least-squares line.
+
+    Over the summary window (second half, whole tail beats); the line takes out
+    a steady turn, so what is left is the recoil wobble a head camera sees. 0
+    for a head that does not yaw-oscillate.
+    """
+    half = traj._whole_cycles(traj.second_half())
+    if half.sum() < 3:
+        return math.nan
+    t = traj.t[half]
+    yaw = np.unwrap(traj.euler_ned[half, 2])
+    fit = np.polyval(np.polyfit(t - t[0], yaw, 1), t - t[0])
+    return float(np.degrees(np.sqrt(np.mean((yaw - fit) ** 2))))
+
+
+def max_abs_joint_deg(traj: Trajectory) -> float:
+    """Largest |theta_2..theta_4| of the driven tail joints over the run (deg)."""
+    return float(np.degrees(np.max(np.abs(traj.joint_angles[:, :3]))))
+
+
 def _summary(traj: Trajectory, power: np.ndarray, p: FishParams) -> dict:
     s = traj.summary()
     half = traj._whole_cycles(traj.second_half())
@@ -300,4 +349,6 @@ def _summary(traj: Trajectory, power: np.ndarray, p: FishParams) -> dict:
     s["mean_power_W"] = mean_power
     s["mass_kg"] = mass
     s["cost_of_transport"] = mean_power / (mass * p.fluid.gravity * u) if u > 1e-6 else math.inf
+    s["head_yaw_rms_deg"] = head_yaw_rms_deg(traj)
+    s["max_abs_joint_deg"] = max_abs_joint_deg(traj)
     return s

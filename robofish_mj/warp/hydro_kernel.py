@@ -1,0 +1,350 @@
+"""Buoyancy and the caudal-fin forces as Warp kernels: MuJoCo Warp's passive callback.
+
+The same laws as :mod:`robofish_mj.hydro` (the reference) and its numba twin
+:mod:`robofish_mj.native`, evaluated for every world of a batch at once:
+
+* buoyancy: +rho V g (world z up) at each buoyant geom's centre (``hydro.Hydro.apply``);
+* fin lift F_J of Eq. (3) (sin a |cos a|, D4 in docs/model.md) at the fin centre along
+  the plate normal, with the inflow from the fin's own velocity (or the paper's fixed U_m);
+* Lighthill's reactive force at the trailing edge (Lighthill 1971), dissipative when the
+  plate backs through the water;
+* the stability limiter of ``hydro.fin_forces_core``, with the effective masses
+  1 / (a^T M^-1 a), a = J_site^T n, from MuJoCo Warp's own factor of M.
+
+:func:`fin_forces` is a line-by-line port of ``hydro.fin_forces_core`` (its
+callees ``fin_normal_force_core``'s F_J and ``lighthill_coefficients`` as
+:func:`fin_lift` and :func:`lighthill_coefficients`); ``tests/test_warp.py``
+evaluates both on the same inputs and on the same MuJoCo states (ARCHITECTURE rule 12).
+
+:class:`WarpHydro` is installed as ``mujoco_warp.Model.callback.passive``: a
+per-model callback that MuJoCo Warp calls inside its passive-force stage, after
+its own ``qfrc_passive`` (springs, dampers, the ellipsoid fluid model) is
+summed. It only launches kernels (no per-world Python), so on CUDA it is
+captured into the step's graph like the rest of the step. Frames: world, z up
+(MuJoCo's); fin site axes as in ``hydro.fin_forces_core`` (x = headward chord,
+y = plate normal). Arithmetic is float32, MuJoCo Warp's ``float``.
+"""
+
+from __future__ import annotations
+
+from typing import Tuple
+
+import numpy as np
+import warp as wp
+from mujoco_warp._src import smooth
+from mujoco_warp._src.support import jac_dof
+
+__all__ = ["WarpHydro", "fin_forces", "fin_lift", "lighthill_coefficients", "evaluate_fin_forces"]
+
+MAX_BUOY = 16  # buoyant geoms per fish, as robofish_mj.native
+
+
+@wp.func
+def fin_lift(U: float, alpha: float, rho: float, span: float, half_chord: float) -> float:
+    """F_J = 2 pi rho L C U^2 sin(alpha) |cos(alpha)| (N), Eq. (3) with D4 (``hydro.fin_normal_force_core``)."""
+    return 2.0 * wp.pi * rho * span * half_chord * U * U * wp.sin(alpha) * wp.abs(wp.cos(alpha))
+
+
+@wp.func
+def lighthill_coefficients(w: float, u_h: float, m_v: float) -> wp.vec2:
+    """(c_t, c_n) = (m_v w^2 / 2, -m_v max(u_h, 0) w) (N): ``hydro.lighthill_coefficients``."""
+    return wp.vec2(0.5 * m_v * w * w, -m_v * wp.max(u_h, 0.0) * w)
+
+
+@wp.func
+def fin_forces(
+    tau: wp.vec3,
+    n: wp.vec3,
+    head_x: wp.vec3,
+    v_centre: wp.vec3,
+    v_te: wp.vec3,
+    fixed_inflow: int,
+    inflow_speed: float,
+    rho: float,
+    span: float,
+    half_chord: float,
+    lift_scale: float,
+    reactive_scale: float,
+    dt: float,
+    m_eff_centre: float,
+    m_eff_te: float,
+) -> Tuple[wp.vec3, wp.vec3, wp.vec4]:
+    """``hydro.fin_forces_core`` for one fin, world axes.
+
+    Args:
+        tau: unit chord direction pointing headward (fin site x axis).
+        n: unit plate normal (fin site y axis).
+        head_x: the head's forward axis.
+        v_centre, v_te: fin-centre and trailing-edge velocities (m/s).
+        fixed_inflow: 1 = the paper's constant U_m (``inflow_speed``), 0 = relative inflow.
+        dt: time step (s), 0 = no stability limiter; m_eff_*: effective masses along n (kg).
+
+    Returns:
+        (force at the fin centre (lift, N), force at the trailing edge (reactive, N),
+        (thrust along head_x (N), F_J (N), U (m/s), alpha (rad))).
+    """
+    if fixed_inflow != 0:
+        lat = wp.dot(v_centre, n)
+        w_rel = -inflow_speed * head_x - lat * n
+    else:
+        w_rel = -v_centre
+    wn = wp.dot(w_rel, n)
+    wt = wp.dot(w_rel, tau)
+    U = wp.sqrt(wn * wn + wt * wt)
+    alpha = wp.atan2(wn, wt)
+    F_J = fin_lift(U, alpha, rho, span, half_chord)
+    # stability limiter (hydro.fin_forces_core): damping capped at what stops v_n within one step
+    c_lift = lift_scale * 2.0 * wp.pi * rho * span * half_chord * wp.abs(wt)
+    F_J = F_J * lift_scale / wp.max(1.0, c_lift * dt / m_eff_centre)
+    f_centre = F_J * n
+    m_v = reactive_scale * 0.25 * wp.pi * rho * span * span
+    w = wp.dot(v_te, n)
+    u_h = wp.dot(v_te, tau)
+    c = lighthill_coefficients(w, u_h, m_v)
+    c_n = c[1] / wp.max(1.0, m_v * u_h * dt / m_eff_te)
+    f_te = c[0] * tau + c_n * n
+    thrust = wp.dot(f_centre + f_te, head_x)
+    return f_centre, f_te, wp.vec4(thrust, F_J, U, alpha)
+
+
+@wp.func
+def _site_velocity(cvel: wp.spatial_vector, com: wp.vec3, point: wp.vec3) -> wp.vec3:
+    """Linear velocity (m/s, world) of a point moving with a body: mj_objectVelocity's shift of cvel."""
+    return wp.spatial_bottom(cvel) + wp.cross(wp.spatial_top(cvel), point - com)
+
+
+@wp.kernel
+def _fin_jacobian(
+    body_parentid: wp.array[int],
+    body_rootid: wp.array[int],
+    dof_bodyid: wp.array[int],
+    body_isdofancestor: wp.array2d[int],
+    subtree_com: wp.array2d[wp.vec3],
+    cdof: wp.array2d[wp.spatial_vector],
+    site_xpos: wp.array2d[wp.vec3],
+    site_xmat: wp.array2d[wp.mat33],
+    fin_body: int,
+    fin_centre: int,
+    fin_te: int,
+    a_centre: wp.array2d[float],
+    a_te: wp.array2d[float],
+):
+    """a = J_site^T n for the fin centre and trailing edge (rows of the effective-mass quadratic form)."""
+    worldid, dofid = wp.tid()
+    R = site_xmat[worldid, fin_centre]
+    n = wp.vec3(R[0, 1], R[1, 1], R[2, 1])
+    jc, _ = jac_dof(body_parentid, body_rootid, dof_bodyid, body_isdofancestor, subtree_com, cdof,
+                    site_xpos[worldid, fin_centre], fin_body, dofid, worldid)
+    jt, _ = jac_dof(body_parentid, body_rootid, dof_bodyid, body_isdofancestor, subtree_com, cdof,
+                    site_xpos[worldid, fin_te], fin_body, dofid, worldid)
+    a_centre[worldid, dofid] = wp.dot(n, jc)
+    a_te[worldid, dofid] = wp.dot(n, jt)
+
+
+@wp.kernel
+def _apply_forces(
+    nv: int,
+    nbuoy: int,
+    body_rootid: wp.array[int],
+    body_isdofancestor: wp.array2d[int],
+    subtree_com: wp.array2d[wp.vec3],
+    cdof: wp.array2d[wp.spatial_vector],
+    cvel: wp.array2d[wp.spatial_vector],
+    site_xpos: wp.array2d[wp.vec3],
+    site_xmat: wp.array2d[wp.mat33],
+    geom_xpos: wp.array2d[wp.vec3],
+    xmat: wp.array2d[wp.mat33],
+    fin_body: int,
+    fin_centre: int,
+    fin_te: int,
+    head: int,
+    buoy_geom: wp.array[int],
+    buoy_body: wp.array[int],
+    buoyancy: wp.array2d[float],
+    fixed_inflow: wp.array[int],
+    fprm: wp.array2d[float],
+    a_centre: wp.array2d[float],
+    a_te: wp.array2d[float],
+    x_centre: wp.array2d[float],
+    x_te: wp.array2d[float],
+    qfrc_passive: wp.array2d[float],
+    readout: wp.array2d[float],
+):
+    """Buoyancy and fin forces of one world added to its qfrc_passive (J^T F, as mj_applyFT)."""
+    worldid = wp.tid()
+    # effective masses 1 / (a^T M^-1 a) (kg)
+    qc = float(0.0)
+    qt = float(0.0)
+    for j in range(nv):
+        qc += a_centre[worldid, j] * x_centre[worldid, j]
+        qt += a_te[worldid, j] * x_te[worldid, j]
+    m_c = 1.0 / wp.max(qc, 1.0e-12)
+    m_te = 1.0 / wp.max(qt, 1.0e-12)
+    R = site_xmat[worldid, fin_centre]
+    tau = wp.vec3(R[0, 0], R[1, 0], R[2, 0])
+    n = wp.vec3(R[0, 1], R[1, 1], R[2, 1])
+    H = xmat[worldid, head]
+    head_x = wp.vec3(H[0, 0], H[1, 0], H[2, 0])
+    pc = site_xpos[worldid, fin_centre]
+    pt = site_xpos[worldid, fin_te]
+    com = subtree_com[worldid, body_rootid[fin_body]]
+    fin_cvel = cvel[worldid, fin_body]
+    v_c = _site_velocity(fin_cvel, com, pc)
+    v_t = _site_velocity(fin_cvel, com, pt)
+    p = fprm[worldid]
+    f_c, f_t, info = fin_forces(tau, n, head_x, v_c, v_t, fixed_inflow[worldid], p[0], p[1], p[2], p[3], p[4], p[5],
+                                p[6], m_c, m_te)
+    # read-out, layout of hydro.fin_forces_core's ``out``
+    for i in range(3):
+        readout[worldid, i] = f_c[i]
+        readout[worldid, 3 + i] = f_t[i]
+    for i in range(4):
+        readout[worldid, 6 + i] = info[i]
+    # one wrench at the fin centre: lift + reactive, plus the reactive force's moment arm
+    f_fin = f_c + f_t
+    t_fin = wp.cross(pt - pc, f_t)
+    for j in range(nv):
+        acc = float(0.0)
+        cd = cdof[worldid, j]
+        ang = wp.spatial_top(cd)
+        lin = wp.spatial_bottom(cd)
+        for k in range(nbuoy):
+            b = buoy_body[k]
+            if body_isdofancestor[b, j] != 0:
+                off = geom_xpos[worldid, buoy_geom[k]] - subtree_com[worldid, body_rootid[b]]
+                acc += (lin[2] + wp.cross(ang, off)[2]) * buoyancy[worldid, k]
+        if body_isdofancestor[fin_body, j] != 0:
+            jacp = lin + wp.cross(ang, pc - com)
+            acc += wp.dot(jacp, f_fin) + wp.dot(ang, t_fin)
+        qfrc_passive[worldid, j] += acc
+
+
+# fprm columns (float32): U_m, rho, span, half-chord, lift scale, reactive scale, dt
+_FPRM = ("inflow_speed", "rho", "span", "half_chord", "lift_scale", "reactive_scale", "dt")
+
+
+class WarpHydro:
+    """The passive callback of a MuJoCo Warp batch: buoyancy + fin forces for ``nworld`` fish.
+
+    Install with ``mjw_model.callback.passive = WarpHydro(...)`` (done by
+    :func:`robofish_mj.warp.batch.put_fish`). It adds to ``qfrc_passive``
+    (never overwrites) and acts only on the model it was built for: a
+    per-model callback, unlike C MuJoCo's process-global ``mjcb_passive``.
+
+    Args:
+        mjmodel: one compiled robofish MjModel of the batch (ids are looked up by name in it).
+        params: the FishParams of every world, length nworld (per-world fluid and fin parameters).
+        nworld: number of worlds.
+        device: Warp device of the batch.
+
+    Attributes:
+        readout: (nworld, 10) float32 Warp array, the fin read-out of the latest
+            evaluation per world, layout of ``hydro.fin_forces_core``'s ``out``.
+    """
+
+    def __init__(self, mjmodel, params, *, nworld: int, device=None):
+        from .. import model as fishmodel
+
+        if len(params) != nworld:
+            raise ValueError(f"params has {len(params)} entries; need one per world ({nworld})")
+        ids = fishmodel.ids(mjmodel)
+        self.nworld, self.nv = nworld, mjmodel.nv
+        self.fin_body, self.fin_centre, self.fin_te, self.head = ids.fin_body, ids.fin_centre, ids.fin_te, ids.head
+        nb = len(ids.buoyant_geoms)
+        if nb > MAX_BUOY:
+            raise ValueError(f"model has {nb} buoyant geoms; at most {MAX_BUOY} supported")
+        self.nbuoy = nb
+        cols = {}
+        for p in set(params):
+            d = fishmodel.derive(p)
+            cols[p] = (
+                [p.fluid.density * v * p.fluid.gravity for v in d.volumes],
+                [p.fluid.inflow_speed, p.fluid.density, p.fin.span, p.fin.half_chord, p.fin.lift_scale,
+                 p.fin.reactive_scale, p.timestep],
+                1 if p.fluid.inflow == "fixed" else 0,
+            )
+        buoy = np.array([cols[p][0] for p in params], dtype=np.float32)
+        fprm = np.array([cols[p][1] for p in params], dtype=np.float32)
+        fixed = np.array([cols[p][2] for p in params], dtype=np.int32)
+        with wp.ScopedDevice(device):
+            self.buoy_geom = wp.array(np.array(ids.buoyant_geoms, dtype=np.int32), dtype=int)
+            self.buoy_body = wp.array(np.array(ids.buoyant_bodies, dtype=np.int32), dtype=int)
+            self.buoyancy = wp.array(buoy, dtype=float)
+            self.fprm = wp.array(fprm, dtype=float)
+            self.fixed = wp.array(fixed, dtype=int)
+            self.readout = wp.zeros((nworld, 10), dtype=float)
+            self._a_c = wp.zeros((nworld, self.nv), dtype=float)
+            self._a_t = wp.zeros((nworld, self.nv), dtype=float)
+            self._x_c = wp.zeros((nworld, self.nv), dtype=float)
+            self._x_t = wp.zeros((nworld, self.nv), dtype=float)
+
+    def __call__(self, m, d) -> None:
+        """Add the forces to ``d.qfrc_passive`` (MuJoCo Warp's ``callback.passive(m, d)``)."""
+        if d.nworld != self.nworld:
+            raise ValueError(f"this WarpHydro was built for {self.nworld} worlds; the Data has {d.nworld}")
+        wp.launch(
+            _fin_jacobian,
+            dim=(d.nworld, m.nv),
+            inputs=[m.body_parentid, m.body_rootid, m.dof_bodyid, m.body_isdofancestor, d.subtree_com, d.cdof,
+                    d.site_xpos, d.site_xmat, self.fin_body, self.fin_centre, self.fin_te],
+            outputs=[self._a_c, self._a_t],
+        )
+        # MuJoCo Warp factors M inside its acceleration stage: factor it here so that M^-1 is
+        # the current position's (as C MuJoCo's mj_solveM in the native callback).
+        smooth.factor_m(m, d)
+        smooth.solve_m(m, d, self._x_c, self._a_c)
+        smooth.solve_m(m, d, self._x_t, self._a_t)
+        wp.launch(
+            _apply_forces,
+            dim=d.nworld,
+            inputs=[m.nv, self.nbuoy, m.body_rootid, m.body_isdofancestor, d.subtree_com, d.cdof, d.cvel, d.site_xpos,
+                    d.site_xmat, d.geom_xpos, d.xmat, self.fin_body, self.fin_centre, self.fin_te, self.head,
+                    self.buoy_geom, self.buoy_body, self.buoyancy, self.fixed, self.fprm, self._a_c, self._a_t,
+                    self._x_c, self._x_t],
+            outputs=[d.qfrc_passive, self.readout],
+        )
+
+
+@wp.kernel
+def _eval_fin_forces(
+    vecs: wp.array2d[wp.vec3],
+    fixed: wp.array[int],
+    prm: wp.array2d[float],
+    out: wp.array2d[float],
+):
+    i = wp.tid()
+    p = prm[i]
+    f_c, f_t, info = fin_forces(vecs[i, 0], vecs[i, 1], vecs[i, 2], vecs[i, 3], vecs[i, 4], fixed[i],
+                                p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8])
+    for k in range(3):
+        out[i, k] = f_c[k]
+        out[i, 3 + k] = f_t[k]
+    for k in range(4):
+        out[i, 6 + k] = info[k]
+
+
+def evaluate_fin_forces(tau, n, head_x, v_centre, v_te, fixed_inflow, prm, *, device=None) -> np.ndarray:
+    """:func:`fin_forces` on arrays (one thread per row), for checks against ``hydro.fin_forces_core``.
+
+    Args:
+        tau, n, head_x, v_centre, v_te: (k, 3) arrays, world axes (see :func:`fin_forces`).
+        fixed_inflow: (k,) bools.
+        prm: (k, 9): inflow_speed (m/s), rho (kg/m^3), span (m), half_chord (m), lift_scale,
+            reactive_scale, dt (s), m_eff_centre (kg), m_eff_te (kg).
+
+    Returns:
+        (k, 10) float64, the layout of ``hydro.fin_forces_core``'s ``out``: [0:3] fin-centre
+        force (N), [3:6] trailing-edge force (N), [6] thrust (N), [7] F_J (N), [8] U (m/s), [9] alpha (rad).
+    """
+    k = len(prm)
+    vecs = np.stack([np.asarray(v, dtype=np.float32) for v in (tau, n, head_x, v_centre, v_te)], axis=1)
+    with wp.ScopedDevice(device):
+        out = wp.zeros((k, 10), dtype=float)
+        wp.launch(
+            _eval_fin_forces,
+            dim=k,
+            inputs=[wp.array(vecs, dtype=wp.vec3), wp.array(np.asarray(fixed_inflow, dtype=np.int32), dtype=int),
+                    wp.array(np.asarray(prm, dtype=np.float32), dtype=float)],
+            outputs=[out],
+        )
+        return out.numpy().astype(np.float64)
