@@ -27,6 +27,7 @@ COMMANDS = (
     "step",
     "track",
     "sweep",
+    "optimize",
     "bench",
     "compare",
     "render",

@@ -6,7 +6,7 @@ import csv
 
 import pytest
 
-from robofish_mj import cli
+from robofish_mj import cli, execution
 from robofish_mj.commands import sweep
 
 
@@ -20,7 +20,7 @@ def test_plan_is_pure_grid():
 
 def test_small_grid_speed_rises_with_amplitude():
     pts = sweep.plan(frequencies=[2.0, 2.857], amplitude_scales=[0.5, 1.0, 1.5])
-    rows = sweep.collect(pts, sweep.RolloutExecutor().run(pts, duration=2.0, gait="forward"))
+    rows = sweep.collect(pts, execution.LocalBackend().run(sweep.jobs(pts), duration=2.0))
     assert len(rows) == 6 and all(r["error"] == "" for r in rows)
     for f in (2.0, 2.857):
         speeds = [r["surge_speed_mps"] for r in rows if r["frequency_Hz"] == f]

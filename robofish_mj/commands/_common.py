@@ -95,3 +95,32 @@ class Progress:
             self.stream.flush()
             self.shown = False
         self.min_seconds = float("inf")  # no more output after close
+
+
+def add_backend_arguments(parser) -> None:
+    """``--backend {local,ray,...}`` and ``--threads N`` (local only): where the swims run."""
+    from ..execution import BACKENDS
+
+    parser.add_argument("--backend", choices=tuple(BACKENDS), default="local",
+                        help="where the swims run: local threads (default) or Ray tasks, one chunk per task "
+                             "(joins RAY_ADDRESS if set, else starts a local Ray; needs robofish-mj[cluster])")
+    parser.add_argument("--threads", type=ranged_int("--threads", 1, 1024), default=None,
+                        help="rollout threads of --backend local (default: all cores)")
+
+
+def open_backend(args):
+    """The execution backend the parsed ``--backend`` / ``--threads`` name (a context manager).
+
+    Raises:
+        UserError: a missing optional dependency (one line naming the pip extra), or
+            --threads with a backend other than local.
+    """
+    from .. import execution
+    from ..cli import UserError
+
+    if args.threads is not None and args.backend != "local":
+        raise UserError(f"--threads applies to --backend local only; --backend {args.backend} runs one thread per task")
+    try:
+        return execution.create(args.backend, threads=args.threads) if args.backend == "local" else execution.create(args.backend)
+    except ImportError as exc:
+        raise UserError(str(exc)) from None

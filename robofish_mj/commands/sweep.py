@@ -14,10 +14,13 @@ of the tail actuators, sum tau qdot), cost_of_transport (CoT = mean_power_W /
 max_abs_pitch_deg, error (empty unless that fish diverged). Means are over the
 second half of each run, trimmed to whole tail beats (Trajectory.summary).
 
-Structure: ``plan`` (pure: the grid as points) -> ``Executor.run`` (the
-simulations; the default :class:`RolloutExecutor` uses threads through
-``mujoco.rollout``; a cluster executor only needs the same ``run`` method)
--> ``collect`` (pure: rows) -> ``write_csv`` / ``write_heatmaps``.
+Structure: ``plan`` (pure: the grid as points) -> ``jobs`` -> an execution
+backend's ``run`` (:mod:`robofish_mj.execution`: ``--backend local`` threads
+through ``mujoco.rollout``, ``--backend ray`` Ray tasks on a cluster; both give
+the same rows) -> ``collect`` (pure: rows) -> ``write_csv`` / ``write_heatmaps``.
+The speed and cost-of-transport maps draw the Strouhal band 0.2 <= St <= 0.4
+(hatched, bounded by the St = 0.2 and 0.4 contours of the swept St) where
+efficient swimmers cruise (Triantafyllou et al. 1993; Taylor et al., Nature 2003).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import argparse
 import csv
 import math
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Sequence
 
 from . import _common
 
@@ -36,6 +39,10 @@ METRICS = (
     ("strouhal", "Strouhal number (-)"),
     ("cost_of_transport", "cost of transport (-)"),
 )
+# Maps on which the Strouhal band is drawn, and the band (St, dimensionless).
+STROUHAL_MAPS = ("surge_speed_mps", "cost_of_transport")
+STROUHAL_BAND = (0.2, 0.4)
+MAX_LABELLED_CELLS = 100  # maps with more cells carry no per-cell numbers
 COLUMNS = (
     "frequency_Hz", "amplitude_scale", "phase_lag_rad", "surge_speed_mps", "mean_speed_mps", "mean_thrust_N",
     "strouhal", "tail_amplitude_m", "mean_power_W", "cost_of_transport", "max_abs_roll_deg", "max_abs_pitch_deg",
@@ -53,41 +60,11 @@ class SweepPoint:
     params: object  # FishParams with this frequency and phase lag
 
 
-class Executor(Protocol):
-    """Runs the swims of a plan. Returns one summary dict per point, in order
-    (keys of batch.FishRun.summary, plus "error": str or None)."""
+def jobs(points: Sequence[SweepPoint], *, gait: str = "forward") -> list:
+    """The points as :class:`robofish_mj.execution.Job` s, for any execution backend. Pure."""
+    from ..execution import Job
 
-    def run(self, points: Sequence[SweepPoint], *, duration: float, gait: str) -> list[dict]: ...
-
-
-class RolloutExecutor:
-    """The default executor: all points in one ``robofish_mj.batch.simulate`` (threads).
-
-    Args:
-        nthread: threads (default: all cores).
-        native: as for ``hydro.installed``.
-        record_every: trajectory sampling for the summaries (steps).
-        chunk: points per batch (bounds the memory of the rollout states).
-    """
-
-    def __init__(self, *, nthread: int | None = None, native: bool | None = None, record_every: int = 5, chunk: int = 64):
-        self.nthread, self.native, self.record_every, self.chunk = nthread, native, record_every, chunk
-
-    def run(self, points: Sequence[SweepPoint], *, duration: float, gait: str, progress=None) -> list[dict]:
-        from .. import batch
-
-        out: list[dict] = []
-        for i in range(0, len(points), self.chunk):
-            part = points[i:i + self.chunk]
-            runs = batch.simulate(
-                [p.params for p in part], gaits=gait, amplitude_scales=[p.amplitude_scale for p in part],
-                duration=duration, nthread=self.nthread, native=self.native, record_every=self.record_every,
-                errors="record",
-            )
-            out.extend(dict(r.summary, error=r.error) for r in runs)
-            if progress is not None:
-                progress(len(out))
-        return out
+    return [Job(p.params, gait, p.amplitude_scale) for p in points]
 
 
 def plan(params=None, *, frequencies: Sequence[float], amplitude_scales: Sequence[float],
@@ -164,22 +141,50 @@ def write_heatmaps(rows: Sequence[dict], prefix: str) -> list[str]:
     labels = dict(METRICS)
     written = []
     for lag, key, path in heatmap_paths(prefix, lags):
-        grid = np.full((len(amps), len(freqs)), np.nan)
-        for r in rows:
-            if r["phase_lag_rad"] == lag and math.isfinite(r[key]):
-                grid[amps.index(r["amplitude_scale"]), freqs.index(r["frequency_Hz"])] = r[key]
+        grid = _grid(rows, key, lag, freqs, amps)
         fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
         im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", extent=_extent(freqs, amps))
         ax.set_xlabel("tail-beat frequency (Hz)")
         ax.set_ylabel("amplitude scale (-)")
         ax.set_title(f"{labels[key]}, phase lag {math.degrees(lag):.0f} deg")
         fig.colorbar(im, ax=ax)
-        for (j, i), v in np.ndenumerate(grid):
-            if np.isfinite(v):
-                ax.text(_centre(freqs, i), _centre(amps, j), f"{v:.3g}", ha="center", va="center", color="w", fontsize=7)
+        if key in STROUHAL_MAPS:
+            draw_strouhal_band(ax, freqs, amps, _grid(rows, "strouhal", lag, freqs, amps))
+        if grid.size <= MAX_LABELLED_CELLS:
+            for (j, i), v in np.ndenumerate(grid):
+                if np.isfinite(v):
+                    ax.text(_centre(freqs, i), _centre(amps, j), f"{v:.3g}", ha="center", va="center", color="w", fontsize=7)
         save_figure(fig, path, dpi=100)
         written.append(path)
     return written
+
+
+def _grid(rows, key: str, lag: float, freqs, amps):
+    """(len(amps), len(freqs)) array of one metric at one phase lag; NaN where missing or not finite."""
+    import numpy as np
+
+    grid = np.full((len(amps), len(freqs)), np.nan)
+    for r in rows:
+        if r["phase_lag_rad"] == lag and math.isfinite(r[key]):
+            grid[amps.index(r["amplitude_scale"]), freqs.index(r["frequency_Hz"])] = r[key]
+    return grid
+
+
+def draw_strouhal_band(ax, freqs, amps, strouhal) -> None:
+    """Hatch STROUHAL_BAND on a frequency x amplitude map and draw its two St contours (labelled).
+
+    ``strouhal`` is the (len(amps), len(freqs)) grid of swept Strouhal numbers;
+    nothing is drawn on a grid with fewer than 2 points along an axis.
+    """
+    import numpy as np
+
+    if len(freqs) < 2 or len(amps) < 2 or not np.isfinite(strouhal).any():
+        return
+    lo, hi = STROUHAL_BAND
+    st = np.where(np.isfinite(strouhal), strouhal, np.nanmax(strouhal) + 1.0)
+    ax.contourf(freqs, amps, st, levels=[lo, hi], colors="none", hatches=["//"])
+    cs = ax.contour(freqs, amps, st, levels=[lo, hi], colors="w", linewidths=1.2, linestyles="--")
+    ax.clabel(cs, fmt=lambda v: f"St {v:g}", fontsize=7)
 
 
 def _edges(values):
@@ -231,8 +236,7 @@ def register(subparsers) -> None:
                         help="phase lags Delta (deg), comma-separated (default: the gait's, 45)")
     parser.add_argument("--duration", type=_common.ranged_float("--duration", 0.0, 600.0, lo_open=True, unit="s"),
                         default=10.0, help="simulated time per point (s, default 10)")
-    parser.add_argument("--threads", type=_common.ranged_int("--threads", 1, 1024), default=None,
-                        help="rollout threads (default: all cores)")
+    _common.add_backend_arguments(parser)
     parser.add_argument("--csv", default="sweep.csv", help="CSV to write (default sweep.csv)")
     parser.add_argument("--plot-prefix", default="sweep", help="heatmap PNG path prefix (default sweep -> sweep_surge_speed_mps.png, ...)")
     parser.add_argument("--no-plot", action="store_true", help="write the CSV only")
@@ -257,10 +261,10 @@ def run(args: argparse.Namespace) -> int:
     lag_values = sorted({p.phase_lag for p in points})
     pngs = [] if args.no_plot else [path for _, _, path in heatmap_paths(args.plot_prefix, lag_values)]
     _check_outputs([args.csv] + pngs, args.force)
-    bar = _common.Progress(len(points), f"sweep ({len(points)} swims)")
-    executor = RolloutExecutor(nthread=args.threads)
-    summaries = executor.run(points, duration=args.duration, gait="forward", progress=bar.update)
-    bar.close()
+    with _common.open_backend(args) as backend:
+        bar = _common.Progress(len(points), f"sweep ({len(points)} swims, {backend.name})")
+        summaries = backend.run(jobs(points), duration=args.duration, progress=bar.update)
+        bar.close()
     rows = collect(points, summaries)
     write_csv(rows, args.csv)
     written = write_heatmaps(rows, args.plot_prefix) if not args.no_plot else []

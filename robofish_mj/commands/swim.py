@@ -14,6 +14,7 @@ sim_time_s, wall_time_s.
 from __future__ import annotations
 
 import argparse
+import math
 
 from ._common import Progress, print_json, ranged_float
 from .render import DEFAULT_CAMERA, _user_errors, add_video_argument, check_video
@@ -34,6 +35,20 @@ SUMMARY_LINES = (
 )
 
 
+def _float_tuple(name: str, n: int, lo: float, hi: float, unit: str):
+    """An argparse ``type=`` for ``n`` comma-separated finite numbers in [lo, hi] (in ``unit``)."""
+    one = ranged_float(name, lo, hi, unit=unit)
+
+    def parse(text: str) -> tuple:
+        vals = tuple(one(v) for v in text.split(","))
+        if len(vals) != n:
+            raise argparse.ArgumentTypeError(f"{name} needs {n} comma-separated values ({unit}), got {text!r}")
+        return vals
+
+    parse.__name__ = name
+    return parse
+
+
 def register(sub) -> None:
     from ..swim import GAITS
 
@@ -48,6 +63,12 @@ def register(sub) -> None:
                    default=None, help="simulated seconds (default 20; 80 for --gait paper)")
     p.add_argument("--frequency", type=ranged_float("--frequency", 0.0, 10.0, lo_open=True, unit="Hz"),
                    default=None, help="tail-beat frequency in Hz (default 2.857, the paper's)")
+    p.add_argument("--amplitudes", type=_float_tuple("--amplitudes", 3, 0.0, 45.0, "deg"), default=None, metavar="A2,A3,A4",
+                   help="servo amplitudes Theta_2,Theta_3,Theta_4 in deg (default 3,8,24)")
+    p.add_argument("--phase-lag", type=ranged_float("--phase-lag", -180.0, 180.0, unit="deg"), default=None, metavar="DEG",
+                   help="phase lag Delta between successive servo joints in deg (default 45)")
+    p.add_argument("--link-lengths", type=_float_tuple("--link-lengths", 5, 0.0, 1.0, "m"), default=None,
+                   metavar="L1,...,L5", help="link lengths l_1..l_5 in m (default 0.044,0.043,0.040,0.010,0.063)")
     p.add_argument("--inflow", choices=("relative", "fixed"), default=None,
                    help="fin inflow: the fin's actual velocity (relative, default) or the paper's U_m = 0.08 m/s (fixed)")
     p.add_argument("--drive", choices=("servo", "torque"), default=None,
@@ -64,6 +85,12 @@ def run(args: argparse.Namespace) -> int:
     kw = {}
     if args.frequency is not None:
         kw["gait__frequency"] = args.frequency
+    if args.amplitudes is not None:
+        kw["gait__amplitudes_deg"] = args.amplitudes
+    if args.phase_lag is not None:
+        kw["gait__phase_lag"] = math.radians(args.phase_lag)
+    if args.link_lengths is not None:
+        kw["geometry__link_lengths"] = args.link_lengths
     if args.inflow is not None:
         kw["fluid__inflow"] = args.inflow
     if args.drive is not None:
