@@ -310,6 +310,7 @@ def _reconstruct(m, p, h, init, states, ctrl, every, spec):
     traj = Trajectory(
         t=t, position_ned=pos, euler_ned=eul, velocity_body=vel, joint_angles=q, fin_thrust=thrust,
         tail_tip_ned=tip, frequency=p.gait.frequency, model="mujoco", extra={"ballast": bal, "power_W": power},
+        **fishmodel.snout_geometry(p),
     )
     return traj, power
 

@@ -15,12 +15,103 @@ import math
 import numpy as np
 
 __all__ = [
+    "added_mass_core",
+    "added_mass_table",
+    "ellipsoid_added_mass",
+    "plate_added_mass",
     "fin_normal_force",
     "fin_inflow",
     "fin_added_mass",
     "lighthill_reactive_force",
     "lighthill_virtual_mass",
 ]
+
+
+def ellipsoid_added_mass(semi_axes, *, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """Potential-flow added mass and added inertia of a triaxial ellipsoid (Lamb 1932, §114-115).
+
+    With semi-axes (a1, a2, a3) along the ellipsoid's own x, y, z and Lamb's integrals
+
+        alpha_i = a1 a2 a3 Int_0^inf dl / ((a_i^2 + l) D(l)),  D = sqrt((a1^2+l)(a2^2+l)(a3^2+l)),
+
+    the added mass along axis i is m_i = alpha_i / (2 - alpha_i) rho V, and the added
+    inertia about x is
+
+        I_1 = rho V / 5 (a2^2 - a3^2)^2 (alpha_3 - alpha_2) / (2 (a2^2 - a3^2) + (a2^2 + a3^2)(alpha_2 - alpha_3)),
+
+    and cyclically for y, z (zero about an axis of symmetry). A sphere has m = rho V / 2.
+    These are the numbers MuJoCo's compiler puts in ``geom_fluid`` for its ellipsoid model's
+    velocity (Kirchhoff) terms; here they enter the mass matrix as well (docs/model.md).
+
+    Args:
+        semi_axes: (a1, a2, a3), m.
+        rho: fluid density (kg/m^3).
+
+    Returns:
+        (mass, inertia): (3,) in kg and (3,) in kg m^2, along / about the ellipsoid's axes.
+    """
+    from scipy.integrate import quad
+
+    a = np.asarray(semi_axes, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValueError(f"semi_axes must be three positive lengths in m, got {semi_axes!r}")
+    sq = a * a
+    prod = float(np.prod(a))
+
+    def alpha(i: int) -> float:
+        def integrand(lam: float) -> float:
+            return 1.0 / ((sq[i] + lam) * math.sqrt((sq[0] + lam) * (sq[1] + lam) * (sq[2] + lam)))
+
+        return prod * quad(integrand, 0.0, math.inf, epsabs=0.0, epsrel=1e-11, limit=200)[0]
+
+    al = np.array([alpha(i) for i in range(3)])
+    volume = 4.0 / 3.0 * math.pi * prod
+    mass = rho * volume * al / (2.0 - al)
+    inertia = np.zeros(3)
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        d2 = sq[j] - sq[k]
+        den = 2.0 * d2 + (sq[j] + sq[k]) * (al[j] - al[k])
+        if abs(d2) > 1e-12 * max(sq[j], sq[k]) and den != 0.0:
+            inertia[i] = rho * volume / 5.0 * d2 * d2 * (al[k] - al[j]) / den
+    return mass, inertia
+
+
+def plate_added_mass(*, rho: float, span: float, half_chord: float) -> tuple[np.ndarray, np.ndarray]:
+    """Added mass and inertia of the caudal-fin plate in its own axes (x chord, y normal, z span).
+
+    Normal translation: Eq. (2)'s m_a = pi rho L C^2 (the 2-D flat plate of chord 2C, times the
+    span L). Pitching about the mid-chord (the span axis): pi rho L C^4 / 8 (2-D flat plate,
+    Newman, *Marine Hydrodynamics* 1977, §4.13). A thin plate has none along its chord or span;
+    rolling about the chord is left out (it does not occur in planar swimming).
+
+    Returns:
+        (mass, inertia): (3,) kg and (3,) kg m^2.
+    """
+    m_a = fin_added_mass(rho=rho, span=span, half_chord=half_chord)
+    return np.array([0.0, m_a, 0.0]), np.array([0.0, 0.0, math.pi * rho * span * half_chord**4 / 8.0])
+
+
+def added_mass_table(params=None) -> tuple[np.ndarray, np.ndarray]:
+    """Added mass (kg) and inertia (kg m^2) of head, links 2-4 and fin, (5, 3) each, in body axes.
+
+    Hull links: :func:`ellipsoid_added_mass` of each hull ellipsoid (semi-axes l_i / 2, the
+    half-width and the half-height); the fin: :func:`plate_added_mass`. Body axes are MuJoCo's
+    (x forward, y port, z up), the same as each geom's, so the diagonal holds either way.
+    All zero when ``params.fluid.added_mass`` is False.
+    """
+    from .params import DEFAULT
+
+    p = params or DEFAULT
+    g, rho = p.geometry, p.fluid.density
+    mass, inertia = np.zeros((5, 3)), np.zeros((5, 3))
+    if not p.fluid.added_mass:
+        return mass, inertia
+    for i in range(4):
+        mass[i], inertia[i] = ellipsoid_added_mass(
+            (g.link_lengths[i] / 2, g.hull_half_widths[i], g.hull_half_heights[i]), rho=rho)
+    mass[4], inertia[4] = plate_added_mass(rho=rho, span=p.fin.span, half_chord=p.fin.half_chord)
+    return mass, inertia
 
 
 def fin_added_mass(*, rho: float, span: float, half_chord: float) -> float:
@@ -206,6 +297,85 @@ def fin_forces_core(
     out[9] = alpha
 
 
+def added_mass_core(jacp, jacr, jacp_dot, jacr_dot, xmat, mass, inertia, qvel, kirchhoff, A, f):
+    """One body's added mass in the equations of motion: adds to the mass matrix A and force f.
+
+    The fluid's reaction on a body with added mass M_A and inertia I_A (body axes, at the
+    point the Jacobians refer to) is Kirchhoff's (Lamb 1932, §124; Fossen's Eq. 17 form):
+
+        F = -M_A dv/dt - w x (M_A v),   T = -I_A dw/dt - v x (M_A v) - w x (I_A w),
+
+    with v, w the body-frame velocity of the point through still water and d/dt taken in
+    the body frame: dv/dt = R^T (J_p qacc + dJ_p qvel) - w x v, dw/dt = R^T (J_r qacc + dJ_r qvel).
+    The qacc terms are implicit: J_p^T R M_A R^T J_p + J_r^T R I_A R^T J_r is added to A, so the
+    solver gets (M + A) qacc and no step lags. Everything else is explicit in velocities and
+    goes into f. ``kirchhoff`` False leaves out the velocity-product terms w x (M_A v),
+    v x (M_A v), w x (I_A w), for bodies whose geom MuJoCo's ellipsoid model already gives them.
+
+    Args:
+        jacp, jacr: translational and rotational Jacobians of the point, world (3, nv).
+        jacp_dot, jacr_dot: their time derivatives (3, nv).
+        xmat: body orientation, row-major (9,) (columns = body axes in world).
+        mass, inertia: M_A and I_A diagonals in body axes (kg, kg m^2), (3,).
+        qvel: generalised velocities (nv,).
+        kirchhoff: add the velocity-product terms too.
+        A: (nv, nv) dense mass-matrix increment, added to in place (lower triangle only).
+        f: (nv,) generalised force, added to in place.
+    """
+    nv = qvel.shape[0]
+    # B = R^T J: the Jacobians in body axes (xmat row-major: R[r, c] = xmat[3 r + c])
+    Bp = np.zeros((3, nv))
+    Br = np.zeros((3, nv))
+    Bpd = np.zeros((3, nv))
+    Brd = np.zeros((3, nv))
+    for c in range(3):
+        for r in range(3):
+            x = xmat[3 * r + c]
+            for j in range(nv):
+                Bp[c, j] += x * jacp[r, j]
+                Br[c, j] += x * jacr[r, j]
+                Bpd[c, j] += x * jacp_dot[r, j]
+                Brd[c, j] += x * jacr_dot[r, j]
+    v = Bp @ qvel  # body-frame velocity of the point (m/s)
+    w = Br @ qvel  # body-frame angular velocity (rad/s)
+    ab = Bpd @ qvel  # R^T dJ_p qvel (m/s^2)
+    alb = Brd @ qvel  # R^T dJ_r qvel (rad/s^2)
+    # implicit part: A += B_p^T M_A B_p + B_r^T I_A B_r (lower triangle)
+    for i in range(nv):
+        for j in range(i + 1):
+            A[i, j] += (mass[0] * Bp[0, i] * Bp[0, j] + mass[1] * Bp[1, i] * Bp[1, j] + mass[2] * Bp[2, i] * Bp[2, j]
+                        + inertia[0] * Br[0, i] * Br[0, j] + inertia[1] * Br[1, i] * Br[1, j]
+                        + inertia[2] * Br[2, i] * Br[2, j])
+    # explicit part of -M_A dv/dt with dv/dt = R^T(J_p qacc + dJ_p qvel) - w x v
+    wxv0 = w[1] * v[2] - w[2] * v[1]
+    wxv1 = w[2] * v[0] - w[0] * v[2]
+    wxv2 = w[0] * v[1] - w[1] * v[0]
+    F0 = -mass[0] * (ab[0] - wxv0)
+    F1 = -mass[1] * (ab[1] - wxv1)
+    F2 = -mass[2] * (ab[2] - wxv2)
+    T0 = -inertia[0] * alb[0]
+    T1 = -inertia[1] * alb[1]
+    T2 = -inertia[2] * alb[2]
+    if kirchhoff:
+        p0, p1, p2 = mass[0] * v[0], mass[1] * v[1], mass[2] * v[2]
+        L0, L1, L2 = inertia[0] * w[0], inertia[1] * w[1], inertia[2] * w[2]
+        F0 -= w[1] * p2 - w[2] * p1
+        F1 -= w[2] * p0 - w[0] * p2
+        F2 -= w[0] * p1 - w[1] * p0
+        T0 -= v[1] * p2 - v[2] * p1 + w[1] * L2 - w[2] * L1
+        T1 -= v[2] * p0 - v[0] * p2 + w[2] * L0 - w[0] * L2
+        T2 -= v[0] * p1 - v[1] * p0 + w[0] * L1 - w[1] * L0
+    for j in range(nv):
+        f[j] += Bp[0, j] * F0 + Bp[1, j] * F1 + Bp[2, j] * F2 + Br[0, j] * T0 + Br[1, j] * T1 + Br[2, j] * T2
+
+
+def add_lower_csr(M, A, rowadr, rownnz, colind):
+    """Add the lower triangle of dense A (nv, nv) to MuJoCo's CSR mass matrix ``M`` (``mjData.M``)."""
+    for i in range(A.shape[0]):
+        for k in range(rowadr[i], rowadr[i] + rownnz[i]):
+            M[k] += A[i, colind[k]]
+
+
 def fin_normal_force_core(U, U_dot, alpha, alpha_dot, rho, span, half_chord):
     """Eqs. (2)-(3) (see :func:`fin_normal_force`) on floats or arrays. Returns (F_V, F_J), N."""
     sa = np.sin(alpha)
@@ -252,7 +422,9 @@ from pathlib import Path
 _CALLBACK_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 # mjData fields the callback reads or writes, with their row width.
-DATA_FIELDS = (("qfrc_passive", 1), ("site_xpos", 3), ("site_xmat", 9), ("geom_xpos", 3), ("xmat", 9))
+DATA_FIELDS = (
+    ("qfrc_passive", 1), ("site_xpos", 3), ("site_xmat", 9), ("geom_xpos", 3), ("xmat", 9), ("qvel", 1), ("M", 1),
+)
 
 _lib = None
 
@@ -276,6 +448,12 @@ def mujoco_library():
         lib.mj_jacSite.restype = None
         lib.mj_solveM.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
         lib.mj_solveM.restype = None
+        for name in ("mj_jac", "mj_jacDot"):
+            fn = getattr(lib, name)
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
+            fn.restype = None
+        lib.mj_factorM.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.mj_factorM.restype = None
         _lib = lib
     return _lib
 
@@ -353,6 +531,15 @@ class Hydro:
         self.bodies = np.array(ids.buoyant_bodies)
         self.offsets = data_field_offsets(model)
         self.nv, self.nsite, self.ngeom, self.nbody = model.nv, model.nsite, model.ngeom, model.nbody
+        self.nC = int(model.nC)
+        # Added mass (added_mass_core): per buoyant geom, at its centre, in its body's axes. The
+        # hull geoms' velocity-product terms come from MuJoCo's ellipsoid model; the fin's from here.
+        self.am_mass, self.am_inertia = added_mass_table(p)
+        self.am_on = bool(np.any(self.am_mass) or np.any(self.am_inertia))
+        self.am_kirchhoff = np.array([int(model.geom_fluid[g, 0] == 0.0) for g in ids.buoyant_geoms])
+        self.m_rowadr = np.array(model.M_rowadr, dtype=np.int64)
+        self.m_rownnz = np.array(model.M_rownnz, dtype=np.int64)
+        self.m_colind = np.array(model.M_colind, dtype=np.int64)
         self.site_objtype = int(mujoco.mjtObj.mjOBJ_SITE)
         self.last = np.zeros(10)
         self.native = False  # set by installed(): True when robofish_mj.native runs this model
@@ -379,11 +566,15 @@ class Hydro:
         self._jac = np.zeros((3, model.nv))
         self._a = np.zeros(model.nv)
         self._x = np.zeros(model.nv)
+        self._jacs = np.zeros((4, 3, model.nv))  # jacp, jacr, jacp_dot, jacr_dot
+        self._am_A = np.zeros((model.nv, model.nv))
+        self._am_f = np.zeros(model.nv)
         self.dt = float(model.opt.timestep)
         self._ptr = {
             k: getattr(self, k).ctypes.data_as(_DOUBLE_P)
             for k in ("_force", "_torque", "_point", "_vel_c", "_vel_te", "_zero3", "_jac", "_a", "_x")
         }
+        self._ptr.update({f"_jacs{i}": self._jacs[i].ctypes.data_as(_DOUBLE_P) for i in range(4)})
 
     def _field(self, d_ptr: int, name: str, rows: int, width: int) -> np.ndarray:
         addr = ctypes.c_void_p.from_address(d_ptr + self.offsets[name]).value
@@ -395,7 +586,8 @@ class Hydro:
         cached = self._views.get(d_ptr)
         if cached is not None and cached[0] == qpos_ptr:
             return cached[1]
-        rows = {"qfrc_passive": self.nv, "site_xpos": self.nsite, "site_xmat": self.nsite, "geom_xpos": self.ngeom, "xmat": self.nbody}
+        rows = {"qfrc_passive": self.nv, "site_xpos": self.nsite, "site_xmat": self.nsite, "geom_xpos": self.ngeom,
+                "xmat": self.nbody, "qvel": self.nv, "M": self.nC}
         v = tuple(self._field(d_ptr, name, rows[name], w) for name, w in DATA_FIELDS)
         with self._lock:
             if len(self._views) > 64:
@@ -404,11 +596,13 @@ class Hydro:
         return v
 
     def apply(self, m_ptr: int, d_ptr: int) -> None:
-        """Add buoyancy and fin forces to qfrc_passive of the mjData at d_ptr."""
+        """Add the added mass to the mass matrix, then buoyancy and fin forces to qfrc_passive, of the mjData at d_ptr."""
         lib = mujoco_library()
-        qfrc, site_xpos, site_xmat, geom_xpos, xmat = self.views(d_ptr)
+        qfrc, site_xpos, site_xmat, geom_xpos, xmat, qvel, M = self.views(d_ptr)
         qfrc_p = qfrc.ctypes.data_as(_DOUBLE_P)
         P = self._ptr
+        if self.am_on:
+            self.add_added_mass(lib, m_ptr, d_ptr, qfrc[:, 0], geom_xpos, xmat, qvel[:, 0], M[:, 0])
         # Buoyancy: -rho V g at each hull geom's centre of volume (world z up).
         for k in range(len(self.geoms)):
             self._force[:] = (0.0, 0.0, self.buoyancy[k])
@@ -430,6 +624,30 @@ class Hydro:
         self._torque[:] = np.cross(arm, out[3:6])
         self._point[:] = pc
         lib.mj_applyFT(m_ptr, d_ptr, P["_force"], P["_torque"], P["_point"], ids.fin_body, qfrc_p)
+
+    def add_added_mass(self, lib, m_ptr, d_ptr, qfrc, geom_xpos, xmat, qvel, M) -> None:
+        """Added mass of every buoyant geom into mjData.M (refactored) and its explicit terms into qfrc.
+
+        The passive callback runs after MuJoCo has built and factorised M for this step and
+        before anything solves with it (the smooth acceleration, the constraint solver, the
+        implicit integrators' M - dt D): adding to M and refactorising here puts M + M_A in
+        all of them (docs/model.md, "Added mass").
+        """
+        P = self._ptr
+        A, f = self._am_A, self._am_f
+        A[:] = 0.0
+        f[:] = 0.0
+        for k in range(len(self.geoms)):
+            body = int(self.bodies[k])
+            self._point[:] = geom_xpos[self.geoms[k]]
+            lib.mj_jac(m_ptr, d_ptr, P["_jacs0"], P["_jacs1"], P["_point"], body)
+            lib.mj_jacDot(m_ptr, d_ptr, P["_jacs2"], P["_jacs3"], P["_point"], body)
+            j = self._jacs
+            added_mass_core(j[0], j[1], j[2], j[3], xmat[body], self.am_mass[k], self.am_inertia[k], qvel,
+                            self.am_kirchhoff[k] != 0, A, f)
+        add_lower_csr(M, A, self.m_rowadr, self.m_rownnz, self.m_colind)
+        lib.mj_factorM(m_ptr, d_ptr)
+        qfrc += f
 
     def effective_mass(self, lib, m_ptr: int, d_ptr: int, site: int, direction: np.ndarray) -> float:
         """1 / (a^T M^-1 a), a = J_site^T direction: the model's mass felt at a site along a unit direction (kg)."""

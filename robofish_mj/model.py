@@ -26,6 +26,7 @@ __all__ = [
     "NED_FLIP",
     "derive",
     "load",
+    "snout_geometry",
     "model_dir",
     "xml_path",
     "ids",
@@ -175,6 +176,13 @@ def derive(params: FishParams | None = None) -> Derived:
         total_volume=sum(vol),
         ballast_inertia=ib,
     )
+
+
+def snout_geometry(params: FishParams | None = None) -> dict:
+    """``nose_ahead_m`` (the nose site ahead of the ``cb`` site along the head's x, m) and
+    ``body_length_m`` (m): the Trajectory fields that place the snout."""
+    p = params or DEFAULT
+    return {"nose_ahead_m": p.geometry.link_lengths[0] / 2 - derive(p).cb_x, "body_length_m": p.geometry.body_length}
 
 
 def _apply(spec, p: FishParams) -> None:

@@ -47,21 +47,31 @@ __all__ = ["available", "CAPACITY", "callback", "register", "unregister", "set_f
 
 CAPACITY = 256  # models registered at once (natively) in one process
 
+MAX_BUOY = 16  # buoyant geoms
+MAX_NV = 64  # degrees of freedom
+MAX_NC = MAX_NV * (MAX_NV + 1) // 2  # nonzeros of the lower-triangular mass matrix
 # iprm layout (int64)
-I_QFRC, I_SITE_XPOS, I_SITE_XMAT, I_GEOM_XPOS, I_XMAT = 0, 1, 2, 3, 4  # mjData byte offsets
-I_FIN_CENTRE, I_FIN_TE, I_HEAD, I_FIN_BODY, I_FIXED, I_OBJTYPE, I_NBUOY, I_NV = 5, 6, 7, 8, 9, 10, 11, 12
-I_GEOMS = 13  # then nbuoy geom ids, then nbuoy body ids
+I_QFRC, I_SITE_XPOS, I_SITE_XMAT, I_GEOM_XPOS, I_XMAT, I_QVEL, I_M = 0, 1, 2, 3, 4, 5, 6  # mjData byte offsets
+I_FIN_CENTRE, I_FIN_TE, I_HEAD, I_FIN_BODY, I_FIXED, I_OBJTYPE, I_NBUOY, I_NV = 7, 8, 9, 10, 11, 12, 13, 14
+I_ADDED_MASS, I_NC = 15, 16  # added mass on (0/1); nonzeros of mjData.M
+I_GEOMS = 17  # then nbuoy geom ids, then nbuoy body ids
+I_KIRCHHOFF = I_GEOMS + 2 * MAX_BUOY  # per buoyant geom: 1 = velocity-product added-mass terms from here
+I_M_ROWADR = I_KIRCHHOFF + MAX_BUOY  # the mass matrix's CSR structure (mjModel.M_rowadr, M_rownnz, M_colind)
+I_M_ROWNNZ = I_M_ROWADR + MAX_NV
+I_M_COLIND = I_M_ROWNNZ + MAX_NV
 # fprm layout (float64)
 F_INFLOW, F_RHO, F_SPAN, F_HALF_CHORD, F_LIFT, F_REACTIVE, F_DT = 0, 1, 2, 3, 4, 5, 6
 F_BUOY = 7  # then nbuoy buoyancy forces rho V g (N)
-MAX_BUOY = 16
-NI, NF = I_GEOMS + 2 * MAX_BUOY, F_BUOY + MAX_BUOY  # fixed array lengths
+F_ADDED = F_BUOY + MAX_BUOY  # per buoyant geom: added mass (3, kg) and inertia (3, kg m^2), body axes
+NI, NF = I_M_COLIND + MAX_NC, F_ADDED + 6 * MAX_BUOY  # fixed array lengths
 
 _compiled: dict = {}
 # The native registry mirror: rows [m_ptr, iprm addr, fprm addr, last addr]; header
-# [count, fallback callback address (0 = none), mj_applyFT, mj_objectVelocity, mj_jacSite, mj_solveM addresses].
+# [count, fallback callback address (0 = none), then the addresses of mj_applyFT, mj_objectVelocity,
+# mj_jacSite, mj_solveM, mj_jac, mj_jacDot, mj_factorM].
+_LIB_FUNCTIONS = ("mj_applyFT", "mj_objectVelocity", "mj_jacSite", "mj_solveM", "mj_jac", "mj_jacDot", "mj_factorM")
 _TABLE = np.zeros((CAPACITY, 4), dtype=np.int64)
-_HEAD = np.zeros(6, dtype=np.int64)
+_HEAD = np.zeros(2 + len(_LIB_FUNCTIONS), dtype=np.int64)
 
 
 try:  # numba is optional (pip install 'robofish-mj[fast]')
@@ -202,6 +212,21 @@ if numba is not None:
     _call_jacsite = _call_solvem = _call_ptr4_int
 
     @intrinsic
+    def _call_ptr5_int(typingctx, fn, a, b, c, e, g, n):
+        """A void f(void*, void*, void*, void*, void*, int) through its address fn: mj_jac and
+        mj_jacDot (m, d, jacp, jacr, point, body)."""
+        sig = nbt.void(*([nbt.int64] * 7))
+
+        def codegen(context, builder, signature, args):
+            fnty = ir.FunctionType(ir.VoidType(), [_VP, _VP, _VP, _VP, _VP, _I32])
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            ptrs = [builder.inttoptr(x, _VP) for x in args[1:6]]
+            builder.call(f, ptrs + [builder.trunc(args[6], _I32)])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    @intrinsic
     def _call_passive(typingctx, fn, m, d):
         """A passive callback void(const mjModel *, mjData *) through its address fn."""
         sig = nbt.void(nbt.int64, nbt.int64, nbt.int64)
@@ -265,6 +290,42 @@ if numba is not None:
         hydro.fin_forces_core, fin_normal_force_core=fin_normal_force_core, lighthill_coefficients=lighthill_coefficients
     )
 
+    added_mass_core = numba.njit(cache=True)(hydro.added_mass_core)
+    add_lower_csr = numba.njit(cache=True)(hydro.add_lower_csr)
+
+    @numba.njit(cache=True)
+    def added_mass_kernel(m, d, iprm, fprm, fns):
+        """Added mass into mjData.M (refactorised) and its explicit terms into qfrc_passive: as
+        hydro.Hydro.add_added_mass."""
+        nv = iprm[I_NV]
+        nc = iprm[I_NC]
+        nb = iprm[I_NBUOY]
+        qfrc = numba.carray(_as_voidptr(_load_i64(d + iprm[I_QFRC])), (nv,), np.float64)
+        qvel = numba.carray(_as_voidptr(_load_i64(d + iprm[I_QVEL])), (nv,), np.float64)
+        M = numba.carray(_as_voidptr(_load_i64(d + iprm[I_M])), (nc,), np.float64)
+        geom_xpos = _load_i64(d + iprm[I_GEOM_XPOS])
+        xmat = _load_i64(d + iprm[I_XMAT])
+        jacs = np.zeros((4, 3, nv))
+        A = np.zeros((nv, nv))
+        f = np.zeros(nv)
+        point = np.zeros(3)
+        for k in range(nb):
+            g = iprm[I_GEOMS + k]
+            b = iprm[I_GEOMS + nb + k]
+            gp = numba.carray(_as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
+            point[0], point[1], point[2] = gp[0], gp[1], gp[2]
+            _call_ptr5_int(fns[4], m, d, jacs[0].ctypes.data, jacs[1].ctypes.data, point.ctypes.data, b)
+            _call_ptr5_int(fns[5], m, d, jacs[2].ctypes.data, jacs[3].ctypes.data, point.ctypes.data, b)
+            xm = numba.carray(_as_voidptr(xmat + 72 * b), (9,), np.float64)
+            base = F_ADDED + 6 * k
+            added_mass_core(jacs[0], jacs[1], jacs[2], jacs[3], xm, fprm[base:base + 3], fprm[base + 3:base + 6],
+                            qvel, iprm[I_KIRCHHOFF + k] != 0, A, f)
+        add_lower_csr(M, A, iprm[I_M_ROWADR:I_M_ROWADR + nv], iprm[I_M_ROWNNZ:I_M_ROWNNZ + nv],
+                      iprm[I_M_COLIND:I_M_COLIND + nc])
+        _call_passive(fns[6], m, d)  # mj_factorM(m, d): void(m, d), the same signature
+        for i in range(nv):
+            qfrc[i] += f[i]
+
     @numba.njit(cache=True)
     def effective_mass(m, d, site, nx, ny, nz, nv, f_jacsite, f_solvem):
         """1 / (a^T M^-1 a), a = J_site^T n (kg): as hydro.Hydro.effective_mass."""
@@ -282,10 +343,12 @@ if numba is not None:
     def apply_kernel(m, d, iprm, fprm, out, fns):
         """Add buoyancy and fin forces to qfrc_passive of the mjData at address d.
 
-        The same steps as hydro.Hydro.apply: buoyancy per geom, fin-centre and
+        The same steps as hydro.Hydro.apply: added mass, buoyancy per geom, fin-centre and
         trailing-edge velocities, fin_forces_core, one mj_applyFT at the fin centre
         with the reactive force's moment about it. Writes the read-out into ``out`` (10,).
         """
+        if iprm[I_ADDED_MASS] != 0:
+            added_mass_kernel(m, d, iprm, fprm, fns)
         qfrc = _load_i64(d + iprm[I_QFRC])
         site_xpos = _load_i64(d + iprm[I_SITE_XPOS])
         site_xmat = _load_i64(d + iprm[I_SITE_XMAT])
@@ -342,14 +405,14 @@ if numba is not None:
     @numba.njit(cache=True)
     def dispatch(m, d, table_addr, head_addr):
         """Run the kernel if model m is in the table, else the fallback callback (if any)."""
-        head = numba.carray(_as_voidptr(head_addr), (6,), np.int64)
+        head = numba.carray(_as_voidptr(head_addr), (2 + len(_LIB_FUNCTIONS),), np.int64)
         table = numba.carray(_as_voidptr(table_addr), (CAPACITY, 4), np.int64)
         for i in range(head[0]):
             if table[i, 0] == m:
                 iprm = numba.carray(_as_voidptr(table[i, 1]), (NI,), np.int64)
                 fprm = numba.carray(_as_voidptr(table[i, 2]), (NF,), np.float64)
                 out = numba.carray(_as_voidptr(table[i, 3]), (10,), np.float64)
-                apply_kernel(m, d, iprm, fprm, out, head[2:6])
+                apply_kernel(m, d, iprm, fprm, out, head[2:])
                 return
         if head[1] != 0:
             _call_passive(head[1], m, d)
@@ -363,8 +426,8 @@ def _passive(m_ptr, d_ptr):
 if numba is not None:
     _HERE = Path(__file__).resolve().parent
     drop_stale_cache("robofish_native.stamp", [_HERE / "hydro.py", _HERE / "native.py"],
-                     [fin_normal_force_core, lighthill_coefficients, fin_forces_core, effective_mass, apply_kernel,
-                      dispatch, _passive])
+                     [fin_normal_force_core, lighthill_coefficients, fin_forces_core, added_mass_core, add_lower_csr,
+                      added_mass_kernel, effective_mass, apply_kernel, dispatch, _passive])
 
 
 def _build():
@@ -376,10 +439,8 @@ def _build():
     # holds no process-specific address and loads from numba's cache in the next process.
     passive = numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr), cache=True)(_passive)
     lib = hydro.mujoco_library()
-    _HEAD[2] = ctypes.cast(lib.mj_applyFT, ctypes.c_void_p).value
-    _HEAD[3] = ctypes.cast(lib.mj_objectVelocity, ctypes.c_void_p).value
-    _HEAD[4] = ctypes.cast(lib.mj_jacSite, ctypes.c_void_p).value
-    _HEAD[5] = ctypes.cast(lib.mj_solveM, ctypes.c_void_p).value
+    for i, name in enumerate(_LIB_FUNCTIONS):
+        _HEAD[2 + i] = ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
     _compiled.update(passive=passive)
     return _compiled
 
@@ -401,10 +462,18 @@ def kernel_args(h) -> tuple[np.ndarray, np.ndarray]:
     nb = len(h.geoms)
     if nb > MAX_BUOY:
         raise ValueError(f"native callback supports at most {MAX_BUOY} buoyant geoms, model has {nb}")
+    if h.nv > MAX_NV:
+        raise ValueError(f"native callback supports at most {MAX_NV} degrees of freedom, model has {h.nv}")
     fixed, inflow_speed, rho, span, half_chord, lift_scale, reactive_scale = h.fin_args
     iprm = np.zeros(NI, dtype=np.int64)
-    iprm[[I_QFRC, I_SITE_XPOS, I_SITE_XMAT, I_GEOM_XPOS, I_XMAT]] = [
-        o["qfrc_passive"], o["site_xpos"], o["site_xmat"], o["geom_xpos"], o["xmat"]]
+    iprm[[I_QFRC, I_SITE_XPOS, I_SITE_XMAT, I_GEOM_XPOS, I_XMAT, I_QVEL, I_M]] = [
+        o["qfrc_passive"], o["site_xpos"], o["site_xmat"], o["geom_xpos"], o["xmat"], o["qvel"], o["M"]]
+    iprm[I_ADDED_MASS] = 1 if h.am_on else 0
+    iprm[I_NC] = h.nC
+    iprm[I_KIRCHHOFF:I_KIRCHHOFF + nb] = h.am_kirchhoff
+    iprm[I_M_ROWADR:I_M_ROWADR + h.nv] = h.m_rowadr
+    iprm[I_M_ROWNNZ:I_M_ROWNNZ + h.nv] = h.m_rownnz
+    iprm[I_M_COLIND:I_M_COLIND + h.nC] = h.m_colind
     iprm[I_FIN_CENTRE], iprm[I_FIN_TE] = ids.fin_centre, ids.fin_te
     iprm[I_HEAD], iprm[I_FIN_BODY] = ids.head, ids.fin_body
     iprm[I_FIXED] = 1 if fixed else 0
@@ -416,6 +485,7 @@ def kernel_args(h) -> tuple[np.ndarray, np.ndarray]:
     fprm = np.zeros(NF)
     fprm[:F_BUOY] = (inflow_speed, rho, span, half_chord, lift_scale, reactive_scale, h.dt)
     fprm[F_BUOY:F_BUOY + nb] = h.buoyancy
+    fprm[F_ADDED:F_ADDED + 6 * nb] = np.hstack([h.am_mass, h.am_inertia]).ravel()
     return iprm, fprm
 
 

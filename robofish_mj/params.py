@@ -162,8 +162,14 @@ class Fluid:
     inflow: str = "relative"
     # U_m: the paper's constant inflow speed at the fin (m/s). P.
     inflow_speed: float = 0.08
+    # Potential-flow added mass in the equations of motion: Lamb's coefficients on each hull
+    # ellipsoid, Eq. (2)'s m_a normal to the fin (docs/model.md, "Added mass"). False = the
+    # water moves with no inertia of its own (MuJoCo's fluid model alone).
+    added_mass: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.added_mass, bool):
+            raise ValueError(f"fluid.added_mass must be True or False, got {self.added_mass!r}")
         check_range("fluid.density", self.density, 0.0, 2000.0, lo_open=True, unit="kg/m^3")
         check_range("fluid.viscosity", self.viscosity, 0.0, 1.0, unit="Pa s")
         check_range("fluid.gravity", self.gravity, 0.0, 100.0, unit="m/s^2")

@@ -323,6 +323,7 @@ class _Recorder:
             t=r["t"][:k], position_ned=r["pos"][:k], euler_ned=r["eul"][:k], velocity_body=r["vel"][:k],
             joint_angles=r["q"][:k], fin_thrust=r["thrust"][:k], tail_tip_ned=r["tip"][:k],
             frequency=run.params.gait.frequency, wall_time_s=wall, model="mujoco", extra={"ballast": r["bal"][:k]},
+            **fishmodel.snout_geometry(run.params),
         )
 
 

@@ -42,6 +42,9 @@ class Trajectory:
         frequency: tail-beat frequency (Hz), for cycle means and the Strouhal number.
         wall_time_s: wall-clock time of the run (s).
         model: "mujoco" or "analytic".
+        nose_ahead_m: how far the snout sits ahead of the reference point along the head's
+            x axis (m); NaN when unknown (then no snout amplitude is reported).
+        body_length_m: BL (m), the unit of the snout amplitude.
     """
 
     t: np.ndarray
@@ -55,6 +58,8 @@ class Trajectory:
     wall_time_s: float = 0.0
     model: str = "mujoco"
     extra: dict = field(default_factory=dict)
+    nose_ahead_m: float = math.nan
+    body_length_m: float = 0.2
 
     def second_half(self) -> np.ndarray:
         """Boolean mask of the samples in the second half of the run."""
@@ -89,6 +94,30 @@ class Trajectory:
         steps = np.linalg.norm(np.diff(pos[edges], axis=0), axis=1)
         return float(steps.sum() / (th[edges[-1]] - th[edges[0]]))
 
+    def cycles(self, mask: np.ndarray) -> list[np.ndarray]:
+        """Sample indices of each whole tail-beat cycle within ``mask`` (cycles shorter than 0.9 period dropped)."""
+        idx = np.nonzero(mask)[0]
+        th = self.t[idx]
+        if th.size < 3:
+            return []
+        period = 1.0 / self.frequency if self.frequency > 0 else th[-1] - th[0]
+        k = np.floor((th - th[0]) / period + 1e-9).astype(int)
+        out = []
+        for i in np.unique(k):
+            sel = idx[k == i]
+            if sel.size >= 3 and self.t[sel[-1]] - self.t[sel[0]] >= 0.9 * period:
+                out.append(sel)
+        return out
+
+    def _lateral_swing(self, mask: np.ndarray, point_xy: np.ndarray) -> float:
+        """Mean per-cycle peak-to-peak excursion (m) of a horizontal point (n, 2) across the cycle-mean heading."""
+        yaw = unwrap_yaw(self.euler_ned[:, 2])
+        swings = []
+        for sel in self.cycles(mask):
+            psi = np.mean(yaw[sel])
+            swings.append(np.ptp(point_xy[sel] @ np.array([-math.sin(psi), math.cos(psi)])))
+        return float(np.mean(swings)) if swings else 0.0
+
     def tail_swing(self, mask: np.ndarray) -> float:
         """Mean per-cycle peak-to-peak excursion of the trailing edge (m).
 
@@ -96,22 +125,39 @@ class Trajectory:
         the reference point, so the head's own yaw oscillation does not inflate it
         (the swept width a Strouhal number is defined with).
         """
-        th = self.t[mask]
-        if th.size < 3:
-            return 0.0
-        period = 1.0 / self.frequency if self.frequency > 0 else th[-1] - th[0]
-        rel = (self.tail_tip_ned - self.position_ned)[mask, :2]
-        yaw = unwrap_yaw(self.euler_ned[:, 2])[mask]
-        k = np.floor((th - th[0]) / period + 1e-9).astype(int)
-        swings = []
-        for i in np.unique(k):
-            sel = k == i
-            if sel.sum() < 3 or th[sel][-1] - th[sel][0] < 0.9 * period:
-                continue
-            psi = np.mean(yaw[sel])
-            lateral = rel[sel] @ np.array([-math.sin(psi), math.cos(psi)])
-            swings.append(np.ptp(lateral))
-        return float(np.mean(swings)) if swings else 0.0
+        return self._lateral_swing(mask, (self.tail_tip_ned - self.position_ned)[:, :2])
+
+    def recoil(self, mask: np.ndarray) -> dict:
+        """How much the head moves within a beat, over the whole cycles of ``mask``.
+
+        Returns:
+            head_yaw_amplitude_deg: half the per-cycle peak-to-peak of the head's heading
+                about its least-squares line over the window (turning taken out), mean over cycles;
+            snout_amplitude_bl: half the per-cycle peak-to-peak of the snout's excursion across
+                the cycle-mean heading, in body lengths (NaN when ``nose_ahead_m`` is unknown);
+            surge_ripple: half the per-cycle peak-to-peak of the surge speed u over its cycle
+                mean (-), mean over cycles (NaN when the fish does not swim forward).
+            Real fish: snout 0.004-0.012 BL at 0.7-2.4 BL/s (largemouth bass, Jayne & Lauder 1995).
+        """
+        cyc = self.cycles(mask)
+        nan = {"head_yaw_amplitude_deg": math.nan, "snout_amplitude_bl": math.nan, "surge_ripple": math.nan}
+        if not cyc:
+            return nan
+        yaw = unwrap_yaw(self.euler_ned[:, 2])
+        sel = np.concatenate(cyc)
+        line = np.polyval(np.polyfit(self.t[sel], yaw[sel], 1), self.t)
+        yaw_amp = float(np.degrees(np.mean([0.5 * np.ptp(yaw[c] - line[c]) for c in cyc])))
+        snout = math.nan
+        if math.isfinite(self.nose_ahead_m):
+            xy = self.position_ned[:, :2] + self.nose_ahead_m * np.column_stack([np.cos(yaw), np.sin(yaw)])
+            snout = 0.5 * self._lateral_swing(mask, xy) / self.body_length_m
+        u = self.velocity_body[:, 0]
+        ripple = [0.5 * np.ptp(u[c]) / np.mean(u[c]) for c in cyc if np.mean(u[c]) > 1e-6]
+        return {
+            "head_yaw_amplitude_deg": yaw_amp,
+            "snout_amplitude_bl": float(snout),
+            "surge_ripple": float(np.mean(ripple)) if len(ripple) == len(cyc) else math.nan,
+        }
 
     def summary(self) -> dict:
         """The figures ``robofish swim --json`` prints (SI units, NED).
@@ -144,6 +190,7 @@ class Trajectory:
             "max_abs_pitch_deg": float(np.max(np.abs(att[:, 1]))),
             "max_abs_roll_deg": float(np.max(np.abs(att[:, 0]))),
             "final_position_m": [float(v) for v in pos[-1]],
+            **self.recoil(half),
             "sim_time_s": float(self.t[-1] - self.t[0]),
             "wall_time_s": float(self.wall_time_s),
         }
