@@ -1,8 +1,12 @@
-"""Buoyancy and the caudal-fin forces as Warp kernels: MuJoCo Warp's passive callback.
+"""Added mass, buoyancy and the caudal-fin forces as Warp kernels: MuJoCo Warp's passive callback.
 
 The same laws as :mod:`robofish_mj.hydro` (the reference) and its numba twin
 :mod:`robofish_mj.native`, evaluated for every world of a batch at once:
 
+* added mass (``hydro.added_mass_table``'s coefficients, ``hydro.added_mass_core``'s
+  equations): J^T M_A J into the mass matrix ``M`` (which MuJoCo Warp factors after the
+  passive stage, so the smooth acceleration and the implicit integrator see M + M_A),
+  Kirchhoff's explicit terms into ``qfrc_passive``;
 * buoyancy: +rho V g (world z up) at each buoyant geom's centre (``hydro.Hydro.apply``);
 * fin lift F_J of Eq. (3) (sin a |cos a|, D4 in docs/model.md) at the fin centre along
   the plate normal, with the inflow from the fin's own velocity (or the paper's fixed U_m);
@@ -32,9 +36,9 @@ from typing import Tuple
 import numpy as np
 import warp as wp
 from mujoco_warp._src import smooth
-from mujoco_warp._src.support import jac_dof
+from mujoco_warp._src.support import jac_dof, jac_dot_dof
 
-__all__ = ["WarpHydro", "fin_forces", "fin_lift", "lighthill_coefficients", "evaluate_fin_forces"]
+__all__ = ["WarpHydro", "fin_forces", "fin_lift", "lighthill_coefficients", "evaluate_fin_forces", "added_mass_wrench"]
 
 MAX_BUOY = 16  # buoyant geoms per fish, as robofish_mj.native
 
@@ -105,6 +109,98 @@ def fin_forces(
     f_te = c[0] * tau + c_n * n
     thrust = wp.dot(f_centre + f_te, head_x)
     return f_centre, f_te, wp.vec4(thrust, F_J, U, alpha)
+
+
+@wp.func
+def added_mass_wrench(
+    R: wp.mat33, mass: wp.vec3, inertia: wp.vec3, v: wp.vec3, w: wp.vec3, ab: wp.vec3, alb: wp.vec3, kirchhoff: int
+) -> Tuple[wp.vec3, wp.vec3]:
+    """The explicit part of Kirchhoff's added-mass reaction, world axes: ``hydro.added_mass_core``'s F, T.
+
+    F = -M_A (dv/dt|bias - w x v) [- w x (M_A v)],  T = -I_A dw/dt|bias [- v x (M_A v) - w x (I_A w)]
+    (Lamb 1932, §124), body axes, with v, w the body-frame velocity of the point and ab, alb
+    its bias accelerations R^T dJ qvel; the bracketed velocity products only with ``kirchhoff``.
+
+    Returns:
+        (force, torque) in world axes (N, N m), = R (F, T).
+    """
+    F = -wp.cw_mul(mass, ab - wp.cross(w, v))
+    T = -wp.cw_mul(inertia, alb)
+    if kirchhoff != 0:
+        pm = wp.cw_mul(mass, v)
+        F = F - wp.cross(w, pm)
+        T = T - wp.cross(v, pm) - wp.cross(w, wp.cw_mul(inertia, w))
+    return R * F, R * T
+
+
+@wp.kernel
+def _added_mass(
+    nv: int,
+    nbuoy: int,
+    body_parentid: wp.array[int],
+    body_rootid: wp.array[int],
+    jnt_type: wp.array[int],
+    jnt_dofadr: wp.array[int],
+    dof_bodyid: wp.array[int],
+    dof_jntid: wp.array[int],
+    body_isdofancestor: wp.array2d[int],
+    M_colind: wp.array[int],
+    M_row: wp.array[int],
+    subtree_com: wp.array2d[wp.vec3],
+    cdof: wp.array2d[wp.spatial_vector],
+    cvel: wp.array2d[wp.spatial_vector],
+    cdof_dot: wp.array2d[wp.spatial_vector],
+    geom_xpos: wp.array2d[wp.vec3],
+    xmat: wp.array2d[wp.mat33],
+    qvel: wp.array2d[float],
+    buoy_geom: wp.array[int],
+    buoy_body: wp.array[int],
+    kirchhoff: wp.array[int],
+    am_mass: wp.array2d[wp.vec3],
+    am_inertia: wp.array2d[wp.vec3],
+    M: wp.array2d[float],
+    qfrc_passive: wp.array2d[float],
+):
+    """Added mass of every buoyant geom of one world: into M (lower CSR) and its explicit terms into qfrc_passive.
+
+    As ``hydro.Hydro.add_added_mass``: J_p^T R M_A R^T J_p + J_r^T R I_A R^T J_r at the geom centre
+    added to M (the callback refactors M afterwards), F, T of :func:`added_mass_wrench` as J^T (F, T).
+    """
+    worldid = wp.tid()
+    for k in range(nbuoy):
+        b = buoy_body[k]
+        point = geom_xpos[worldid, buoy_geom[k]]
+        R = xmat[worldid, b]
+        Rt = wp.transpose(R)
+        mass = am_mass[worldid, k]
+        inertia = am_inertia[worldid, k]
+        vw = wp.vec3(0.0)
+        ww = wp.vec3(0.0)
+        aw = wp.vec3(0.0)
+        alw = wp.vec3(0.0)
+        for j in range(nv):
+            jp, jr = jac_dof(body_parentid, body_rootid, dof_bodyid, body_isdofancestor, subtree_com, cdof, point, b,
+                             j, worldid)
+            jpd, jrd = jac_dot_dof(body_parentid, body_rootid, jnt_type, jnt_dofadr, dof_bodyid, dof_jntid,
+                                   body_isdofancestor, subtree_com, cdof, cvel, cdof_dot, point, b, j, worldid)
+            q = qvel[worldid, j]
+            vw += jp * q
+            ww += jr * q
+            aw += jpd * q
+            alw += jrd * q
+        Fw, Tw = added_mass_wrench(R, mass, inertia, Rt * vw, Rt * ww, Rt * aw, Rt * alw, kirchhoff[k])
+        for j in range(nv):
+            jp, jr = jac_dof(body_parentid, body_rootid, dof_bodyid, body_isdofancestor, subtree_com, cdof, point, b,
+                             j, worldid)
+            qfrc_passive[worldid, j] += wp.dot(jp, Fw) + wp.dot(jr, Tw)
+        for e in range(M_colind.shape[0]):
+            i = M_row[e]
+            c = M_colind[e]
+            pi, ri = jac_dof(body_parentid, body_rootid, dof_bodyid, body_isdofancestor, subtree_com, cdof, point, b,
+                             i, worldid)
+            pc, rc = jac_dof(body_parentid, body_rootid, dof_bodyid, body_isdofancestor, subtree_com, cdof, point, b,
+                             c, worldid)
+            M[worldid, e] += wp.dot(wp.cw_mul(mass, Rt * pi), Rt * pc) + wp.dot(wp.cw_mul(inertia, Rt * ri), Rt * rc)
 
 
 @wp.func
@@ -243,6 +339,7 @@ class WarpHydro:
     """
 
     def __init__(self, mjmodel, params, *, nworld: int, device=None):
+        from .. import hydro
         from .. import model as fishmodel
 
         if len(params) != nworld:
@@ -263,6 +360,12 @@ class WarpHydro:
                  p.fin.reactive_scale, p.timestep],
                 1 if p.fluid.inflow == "fixed" else 0,
             )
+        am = {p: hydro.added_mass_table(p) for p in set(params)}
+        self.added_mass = any(np.any(a[0]) or np.any(a[1]) for a in am.values())
+        kirchhoff = np.array([int(mjmodel.geom_fluid[g, 0] == 0.0) for g in ids.buoyant_geoms], dtype=np.int32)
+        m_row = np.zeros(mjmodel.nC, dtype=np.int32)  # row of each nonzero of the CSR mass matrix
+        for i in range(mjmodel.nv):
+            m_row[mjmodel.M_rowadr[i]:mjmodel.M_rowadr[i] + mjmodel.M_rownnz[i]] = i
         buoy = np.array([cols[p][0] for p in params], dtype=np.float32)
         fprm = np.array([cols[p][1] for p in params], dtype=np.float32)
         fixed = np.array([cols[p][2] for p in params], dtype=np.int32)
@@ -273,6 +376,10 @@ class WarpHydro:
             self.fprm = wp.array(fprm, dtype=float)
             self.fixed = wp.array(fixed, dtype=int)
             self.readout = wp.zeros((nworld, 10), dtype=float)
+            self.kirchhoff = wp.array(kirchhoff, dtype=int)
+            self.m_row = wp.array(m_row, dtype=int)
+            self.am_mass = wp.array(np.array([am[p][0] for p in params], dtype=np.float32), dtype=wp.vec3)
+            self.am_inertia = wp.array(np.array([am[p][1] for p in params], dtype=np.float32), dtype=wp.vec3)
             self._a_c = wp.zeros((nworld, self.nv), dtype=float)
             self._a_t = wp.zeros((nworld, self.nv), dtype=float)
             self._x_c = wp.zeros((nworld, self.nv), dtype=float)
@@ -282,6 +389,16 @@ class WarpHydro:
         """Add the forces to ``d.qfrc_passive`` (MuJoCo Warp's ``callback.passive(m, d)``)."""
         if d.nworld != self.nworld:
             raise ValueError(f"this WarpHydro was built for {self.nworld} worlds; the Data has {d.nworld}")
+        if self.added_mass:
+            wp.launch(
+                _added_mass,
+                dim=d.nworld,
+                inputs=[m.nv, self.nbuoy, m.body_parentid, m.body_rootid, m.jnt_type, m.jnt_dofadr, m.dof_bodyid,
+                        m.dof_jntid, m.body_isdofancestor, m.M_colind, self.m_row, d.subtree_com, d.cdof, d.cvel,
+                        d.cdof_dot, d.geom_xpos, d.xmat, d.qvel, self.buoy_geom, self.buoy_body, self.kirchhoff,
+                        self.am_mass, self.am_inertia],
+                outputs=[d.M, d.qfrc_passive],
+            )
         wp.launch(
             _fin_jacobian,
             dim=(d.nworld, m.nv),
@@ -289,8 +406,9 @@ class WarpHydro:
                     d.site_xpos, d.site_xmat, self.fin_body, self.fin_centre, self.fin_te],
             outputs=[self._a_c, self._a_t],
         )
-        # MuJoCo Warp factors M inside its acceleration stage: factor it here so that M^-1 is
-        # the current position's (as C MuJoCo's mj_solveM in the native callback).
+        # MuJoCo Warp factors M inside its acceleration stage (where M + M_A then enters the
+        # smooth acceleration and the implicit integrator): factor it here too, so that M^-1
+        # is the current one's (as mj_factorM + mj_solveM in hydro's callback).
         smooth.factor_m(m, d)
         smooth.solve_m(m, d, self._x_c, self._a_c)
         smooth.solve_m(m, d, self._x_t, self._a_t)
