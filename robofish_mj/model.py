@@ -272,12 +272,14 @@ def _apply(spec, p: FishParams) -> None:
         act.ctrlrange = [-stroke, stroke]
 
 
-def load(params: FishParams | None = None, *, scene: bool = True):
+def load(params: FishParams | None = None, *, scene: bool = True, skin: bool = True):
     """Compile the robofish model with ``params`` applied.
 
     Args:
         params: the fish; defaults to ``robofish_mj.params.DEFAULT``.
         scene: True for scene.xml (water, floor, lights, cameras), False for the fish alone.
+        skin: add the physics-inert carp skin (``robofish_mj.skin``) and hide the hull
+            ellipsoids; False shows the ellipsoids instead. The dynamics are the same.
 
     Returns:
         mujoco.MjModel. Compile before installing the hydrodynamics callback
@@ -290,6 +292,10 @@ def load(params: FishParams | None = None, *, scene: bool = True):
         raise ValueError(f"params must be a robofish_mj.params.FishParams, got {type(p).__name__}")
     spec = mujoco.MjSpec.from_file(str(xml_path(scene)))
     _apply(spec, p)
+    if skin:
+        from . import skin as fishskin
+
+        fishskin.add(spec, p, bodies=HULL_BODIES + ("fin",), hidden=BUOYANT_GEOMS + BALLASTS)
     return spec.compile()
 
 

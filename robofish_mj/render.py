@@ -93,6 +93,7 @@ import numpy as np  # noqa: E402
 from .model import NED_FLIP  # noqa: E402
 from .outputs import check_output_path, write_atomic  # noqa: E402,F401 - re-exported (robofish_mj.outputs)
 from .params import DEFAULT, FishParams, check_range  # noqa: E402
+from .skin import HYDRO_GROUP, SKIN_GROUP  # noqa: E402
 
 if _MUJOCO_WAS_IMPORTED and _imported_backend(mujoco) not in (GL_BACKEND, "missing", "none"):
     warnings.warn(
@@ -122,8 +123,9 @@ __all__ = [
 
 # Cameras of scene.xml: tracking follows the fish's COM from its port side and above;
 # overview is fixed on the world; top follows from straight above (best for paths);
-# chase follows from behind, to port and above (shows the tail beat).
-CAMERAS = ("tracking", "overview", "top", "chase")
+# chase follows from behind, to port and above (shows the tail beat); path follows from farther
+# back and higher, framing the fish with the path around it (P1, P2).
+CAMERAS = ("tracking", "overview", "top", "chase", "path")
 VIDEO_SUFFIXES = (".mp4",)
 IMAGE_SUFFIXES = (".png",)
 MAX_PIXELS = 4096  # per side; MuJoCo's offscreen buffer is grown to fit
@@ -134,6 +136,7 @@ PATH_RGBA = (1.0, 0.95, 0.2, 1.0)
 TRAIL_RGBA = (0.2, 1.0, 0.6, 1.0)
 LINE_WIDTH = 3.0
 MAX_SEGMENTS = 150
+SEE_THROUGH_ALPHA = 0.3  # opacity of the skin when the physics geometry is shown
 
 
 class RenderError(RuntimeError):
@@ -234,6 +237,8 @@ class FrameRenderer:
         camera: a camera name of the model ("tracking", "overview", "top", "chase"), an id,
             or -1 for MuJoCo's free camera.
         fog: MuJoCo fog (``<map fogstart/fogend>``, ``<rgba fog>`` of scene.xml).
+        show_hydro: also draw the physics geometry (hull ellipsoids, fin plate, ballasts;
+            ``robofish_mj.skin.HYDRO_GROUP``) with the skin made see-through.
 
     Raises:
         ValueError: bad size or unknown camera.
@@ -242,7 +247,9 @@ class FrameRenderer:
     Use as a context manager or call ``close()``.
     """
 
-    def __init__(self, model, *, width: int = 640, height: int = 480, camera="tracking", fog: bool = True):
+    def __init__(
+        self, model, *, width: int = 640, height: int = 480, camera="tracking", fog: bool = True, show_hydro: bool = False
+    ):
         for name, v in (("width", width), ("height", height)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= MAX_PIXELS:
                 raise ValueError(f"{name} must be an integer in [1, {MAX_PIXELS}] pixels, got {v!r}")
@@ -266,6 +273,10 @@ class FrameRenderer:
         flags[mujoco.mjtRndFlag.mjRND_FOG] = bool(fog)
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        self.show_hydro = bool(show_hydro)
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[HYDRO_GROUP] = self.show_hydro
+        self._skin_geoms = np.flatnonzero(model.geom_group == SKIN_GROUP) if self.show_hydro else np.zeros(0, int)
 
     @staticmethod
     def _camera_id(model, camera) -> int:
@@ -311,12 +322,22 @@ class FrameRenderer:
         if self._renderer is None:
             raise RuntimeError("FrameRenderer is closed")
         r = self._renderer
-        r.update_scene(data, camera=self.camera)
+        r.update_scene(data, camera=self.camera, scene_option=self._option)
+        if len(self._skin_geoms):
+            self._see_through_skin()
         if path_ned is not None:
             self._add_polyline(_as_world(path_ned, "path_ned"), PATH_RGBA)
         if trail_ned is not None:
             self._add_polyline(_as_world(trail_ned, "trail_ned"), TRAIL_RGBA)
         return r.render()
+
+    def _see_through_skin(self) -> None:
+        """Make the skin's scene geoms translucent so the physics geometry shows inside."""
+        scn = self._renderer.scene
+        for i in range(scn.ngeom):
+            g = scn.geoms[i]
+            if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in self._skin_geoms:
+                g.rgba[3] = min(float(g.rgba[3]), SEE_THROUGH_ALPHA)
 
     def close(self) -> None:
         """Free the GL context (idempotent)."""
@@ -352,6 +373,7 @@ def record_video(
     trail: bool = True,
     overwrite: bool = True,
     progress: Callable[[float], None] | None = None,
+    show_hydro: bool = False,
 ) -> int:
     """Render ``data`` every 1/fps s of simulated time into an mp4 (written atomically).
 
@@ -370,6 +392,7 @@ def record_video(
         trail: overlay the fish's trail (centre of buoyancy, robofish models only).
         overwrite: False: an existing ``out_path`` is an error.
         progress: called with the simulated time done (s) after each frame.
+        show_hydro: draw the physics geometry inside a see-through skin (:class:`FrameRenderer`).
 
     Returns:
         The number of frames written.
@@ -397,7 +420,9 @@ def record_video(
     nframe = max(int(round(duration * fps)), 1)
     t0 = float(data.time)
     trail_pts: list[np.ndarray] = []
-    with FrameRenderer(model, width=width, height=height, camera=camera) as fr, write_atomic(out) as tmp:
+    with FrameRenderer(model, width=width, height=height, camera=camera, show_hydro=show_hydro) as fr, write_atomic(
+        out
+    ) as tmp:
         with mediapy.VideoWriter(tmp, (fr.height, fr.width), fps=fps) as writer:
             for k in range(nframe):
                 t = t0 + k / fps
@@ -427,6 +452,7 @@ def render_swim(
     overwrite: bool = True,
     progress: Callable[[float], None] | None = None,
     record_every: int = 10,
+    show_hydro: bool = False,
 ) -> dict:
     """Swim open loop from rest with the hydrodynamics installed and write an mp4.
 
@@ -440,7 +466,7 @@ def render_swim(
         gait: "forward", "ccw", "cw", "paper" or "none".
         duration: simulated time (s), 0 < duration <= 3600.
         out_path: .mp4 (video) or .png (last frame).
-        fps, width, height, camera, path_ned, trail, overwrite, progress: as :func:`record_video`.
+        fps, width, height, camera, path_ned, trail, overwrite, progress, show_hydro: as :func:`record_video`.
 
     Returns:
         {"path": str, "frames": int, "duration_s": float, "fps": float,
@@ -469,7 +495,7 @@ def render_swim(
         if still:
             import mediapy
 
-            with FrameRenderer(m, width=width, height=height, camera=camera) as fr:  # GL and camera errors first
+            with FrameRenderer(m, width=width, height=height, camera=camera, show_hydro=show_hydro) as fr:  # errors first
                 run.finish()
                 with write_atomic(out) as tmp:
                     mediapy.write_image(tmp, fr.render(d, path_ned=path_ned))
@@ -477,7 +503,7 @@ def render_swim(
         else:
             written["frames"] = record_video(
                 m, d, run.advance_to, out, duration=duration, fps=fps, width=width, height=height, camera=camera,
-                path_ned=path_ned, trail=trail, overwrite=True, progress=progress,
+                path_ned=path_ned, trail=trail, overwrite=True, progress=progress, show_hydro=show_hydro,
             )
 
     traj = simulate(p, gait=gait, duration=duration, driver=drive, record_every=record_every)
@@ -503,6 +529,7 @@ def render_track(
     camera="tracking",
     overwrite: bool = True,
     progress: Callable[[float], None] | None = None,
+    show_hydro: bool = False,
 ) -> dict:
     """Track a path closed loop (``robofish_mj.closedloop.run_track``) and write an mp4 of it.
 
@@ -514,7 +541,7 @@ def render_track(
         path: "p1", "p2", a CSV file or a ``robofish_mj.control.paths.Path``.
         out_path: the .mp4 to write (atomically).
         duration: simulated seconds (default: the path's).
-        fps, width, height, camera, overwrite, progress: as :func:`record_video`.
+        fps, width, height, camera, overwrite, progress, show_hydro: as :func:`record_video`.
 
     Returns:
         {"path": str, "frames": int, "duration_s": float, "fps": float, "track": TrackResult}.
@@ -533,6 +560,7 @@ def render_track(
         written["frames"] = record_video(
             stepper.model, stepper.data, stepper.advance_to, out, duration=dur, fps=fps, width=width,
             height=height, camera=camera, path_ned=reference, trail=True, overwrite=True, progress=progress,
+            show_hydro=show_hydro,
         )
 
     result = run_track(pth, duration=dur, driver=drive)

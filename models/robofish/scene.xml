@@ -12,27 +12,33 @@
   <statistic center="0 0 -0.3" extent="1.0" meansize="0.02"/>
 
   <visual>
-    <headlight diffuse="0.5 0.55 0.6" ambient="0.25 0.3 0.35" specular="0 0 0"/>
-    <rgba haze="0.12 0.32 0.42 1" fog="0.1 0.3 0.4 1"/>
-    <map fogstart="1" fogend="20" znear="0.005" zfar="30" haze="0.6"/>
+    <headlight diffuse="0.45 0.5 0.55" ambient="0.25 0.3 0.33" specular="0 0 0"/>
+    <rgba haze="0.14 0.38 0.48 1" fog="0.11 0.33 0.43 1"/>
+    <map fogstart="0.6" fogend="9" znear="0.005" zfar="30" haze="0.6"/>
     <quality shadowsize="0" offsamples="0"/>
     <global azimuth="120" elevation="-20" offwidth="640" offheight="480"/>
   </visual>
 
   <asset>
     <texture name="water_sky" type="skybox" builtin="gradient" rgb1="0.2 0.45 0.55" rgb2="0.02 0.08 0.15" width="256" height="256"/>
-    <!-- 16 px checker: a 256 px one with random marks cost ~2 ms more a frame on llvmpipe, unseen through the fog -->
-    <texture name="sand" type="2d" builtin="checker" rgb1="0.55 0.5 0.38" rgb2="0.5 0.45 0.33" width="16" height="16"/>
-    <material name="seabed" texture="sand" texrepeat="20 20" reflectance="0"/>
+    <!-- sand: robofish_mj.skin fills this texture with generated ripples and grain at load time
+         (no image file); the plain grains below are what robofish.xml alone or skin=False shows -->
+    <texture name="sand" type="2d" builtin="flat" mark="random" random="0.3" rgb1="0.62 0.56 0.42"
+             markrgb="0.5 0.45 0.34" width="64" height="64"/>
+    <material name="seabed" texture="sand" texrepeat="24 24" reflectance="0"/>
   </asset>
 
   <worldbody>
-    <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true" diffuse="0.6 0.7 0.75" castshadow="false"/>
-    <geom name="floor" type="plane" pos="0 0 -6" size="30 30 1" material="seabed" contype="0" conaffinity="0" group="0"/>
+    <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true" diffuse="0.8 0.85 0.8" specular="0.3 0.3 0.3"
+           castshadow="false"/>
+    <geom name="floor" type="plane" pos="0 0 -4" size="30 30 1" material="seabed" contype="0" conaffinity="0" group="0"/>
     <camera name="overview" pos="0 -6 1.0" xyaxes="1 0 0 0 0.3 1" fovy="60"/>
     <!-- follows the fish's COM (a world camera's subtree is the whole model) from 1.2 m above -->
     <camera name="top" mode="trackcom" pos="0 0 1.2" xyaxes="1 0 0 0 1 0" fovy="60"/>
     <!-- follows the fish's COM from behind-port-above (0.4 m back, 0.4 m to port, 0.35 m up) -->
     <camera name="chase" mode="trackcom" pos="-0.4 0.4 0.35" xyaxes="-1 -1 0 0.35 -0.35 0.8" fovy="45"/>
+    <!-- for path tracking (P1, P2): follows the fish's COM from 1.3 m back-port and 1.2 m up, so the
+         fish (about 60 px long at 640x480) and a few metres of path and trail around it are in view -->
+    <camera name="path" mode="trackcom" pos="-0.9 0.95 1.2" xyaxes="-0.726 -0.688 0 0.465 -0.491 0.737" fovy="50"/>
   </worldbody>
 </mujoco>

@@ -9,7 +9,9 @@ last frame only. The file is written atomically; an existing one is replaced
 only with --force.
 
 JSON keys (``--json``): path, task, frames, duration_s, fps, width, height,
-camera, final_position_ned (m, NED), wall_time_s.
+camera, show_hydro, final_position_ned (m, NED), wall_time_s. The fish is drawn
+with its carp skin (``robofish_mj.skin``); ``--show-hydro`` also draws the hull
+ellipsoids and fin plate the fluid forces act on, inside a see-through skin.
 
 Other commands record a video with :func:`add_video_argument` (``--video FILE``,
 ``--video-camera NAME``) and :func:`check_video`.
@@ -37,7 +39,7 @@ class Task:
     Attributes:
         help: one line for ``--help``.
         duration: default simulated time (s).
-        run: ``run(out_path, *, duration, width, height, camera, overwrite, progress) -> dict``;
+        run: ``run(out_path, *, duration, width, height, camera, overwrite, progress, show_hydro) -> dict``;
             writes the file and returns at least {"path", "frames", "duration_s", "fps"}.
     """
 
@@ -113,6 +115,8 @@ def register(subparsers) -> None:
     parser.add_argument("--height", type=_size("height"), default=480, help="pixels (default 480)")
     parser.add_argument("--camera", metavar="NAME", default=DEFAULT_CAMERA, help=f"{CAMERA_HELP} (default tracking)")
     parser.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    parser.add_argument("--show-hydro", action="store_true",
+                        help="also draw the physics geometry (hull ellipsoids, fin plate) inside a see-through skin")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.set_defaults(func=run)
 
@@ -143,6 +147,7 @@ def run(args) -> int:
                 camera=args.camera,
                 overwrite=args.force,
                 progress=progress.update,
+                show_hydro=args.show_hydro,
             )
         )
     finally:
@@ -156,6 +161,7 @@ def run(args) -> int:
         "width": args.width,
         "height": args.height,
         "camera": args.camera,
+        "show_hydro": args.show_hydro,
         "final_position_ned": result.get("final_position_ned"),
         "wall_time_s": time.perf_counter() - wall0,
     }
