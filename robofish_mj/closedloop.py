@@ -50,6 +50,7 @@ from .control.paths import Path, get_path
 from .model import NED_FLIP
 from .params import DEFAULT, FishParams, check_range
 from .swim import DivergenceError, FishState, check_advanced, check_finite, tail_controls
+from .trajectory import Trajectory, moving_mean
 
 __all__ = ["ClosedLoop", "StepResult", "TrackResult", "run_step_test", "run_track", "track_config", "STEP_CHANNELS",
            "speed_to_scale", "beat_average"]
@@ -296,6 +297,7 @@ class ClosedLoop:
                      and native_control.available() and not (python_control and native in (None, True)))
         acts = self._servo_ids + self._motor_ids
         with hydro.installed(m, self.params) as h, ExitStack() as stack:
+            h.reset_limiter_count()
             compiled = (_CompiledStretch(self, nb, record_every, acts)
                         if use_block and native != "block" and h.native and not python_control
                         and len(acts) <= native_loop.MAX_ACTS and _drive_in_range(self.config) else None)
@@ -374,7 +376,19 @@ class ClosedLoop:
         out["euler"][:, 2] = np.unwrap(out["euler"][:, 2])
         out["wall_time_s"] = time.perf_counter() - wall0 - setup
         out["setup_time_s"] = setup
+        out["limiter_active_fraction"] = h.limiter_active_fraction()
         return out
+
+    def recoil(self, rec: dict, *, skip_s: float = 2.0) -> dict:
+        """Head yaw, snout and surge-ripple amplitudes (:meth:`robofish_mj.trajectory.Trajectory.recoil`)
+        of a record of :meth:`run`, after its first ``skip_s`` seconds, at the gait's frequency."""
+        n = rec["t"].size
+        vel = np.zeros((n, 6))
+        vel[:, 0] = rec["u"]
+        traj = Trajectory(t=rec["t"], position_ned=rec["position"], euler_ned=rec["euler"], velocity_body=vel,
+                          joint_angles=rec["joint_angles"], fin_thrust=np.zeros(n), tail_tip_ned=np.zeros((n, 3)),
+                          frequency=self.params.gait.frequency, **fishmodel.snout_geometry(self.params))
+        return traj.recoil(rec["t"] >= rec["t"][0] + skip_s)
 
 
 def _drive_in_range(cfg: AutopilotConfig) -> bool:
@@ -488,18 +502,8 @@ class _Stepper:
 # --- results -------------------------------------------------------------------------
 
 def beat_average(t: np.ndarray, y: np.ndarray, window: float = BEAT_WINDOW) -> np.ndarray:
-    """Centred moving mean of y over ``window`` seconds.
-
-    Near the ends the full window is kept and shifted inside the record (a
-    shrinking window would let the tail-beat ripple back in at the last samples).
-    """
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
-    n = min(max(1, int(round(window / dt))), y.size)
-    if n <= 1:
-        return y.copy()
-    c = np.concatenate(([0.0], np.cumsum(y)))
-    lo = np.clip(np.arange(y.size) - n // 2, 0, y.size - n)
-    return (c[lo + n] - c[lo]) / n
+    """Centred moving mean of y over ``window`` seconds (:func:`robofish_mj.trajectory.moving_mean`)."""
+    return moving_mean(t, y, window)
 
 
 @dataclass
@@ -534,9 +538,10 @@ class StepResult:
     sim_time_s: float
     wall_time_s: float
     record: dict = field(repr=False, default_factory=dict)
+    physics: dict = field(default_factory=dict)  # closed_loop_physics(): recoil, limiter, joint range
 
     def summary(self) -> dict:
-        return {
+        return {**self.physics, 
             "channel": self.channel, "setpoint": self.setpoint, "overshoot_pct": self.overshoot_pct,
             "overshoot_raw_pct": self.overshoot_raw_pct,
             "settling_time_s": self.settling_time_s, "settling_band_pct": self.settling_band_pct,
@@ -544,6 +549,14 @@ class StepResult:
             "steady_state_error": self.steady_state_error, "peak_deviation": self.peak_deviation,
             "ideal_ballast": self.ideal_ballast, "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s,
         }
+
+
+def closed_loop_physics(loop: ClosedLoop, rec: dict) -> dict:
+    """What a closed-loop run did to the fish: the recoil amplitudes (:meth:`ClosedLoop.recoil`),
+    the fin-force limiter's activity and the largest driven-joint angle (deg)."""
+    joints = rec["joint_angles"][:, :3]
+    return {**loop.recoil(rec), "limiter_active_fraction": rec["limiter_active_fraction"],
+            "max_abs_joint_deg": float(np.degrees(np.max(np.abs(joints)))) if joints.size else math.nan}
 
 
 def run_step_test(channel: str, value: float, *, duration: float = 40.0, ideal_ballast: bool = False,
@@ -618,6 +631,7 @@ def run_step_test(channel: str, value: float, *, duration: float = 40.0, ideal_b
         steady_state_error=metrics.steady_state_error(t, sig, setpoint=value, window=5.0),
         peak_deviation=metrics.peak_deviation(sig, setpoint=value), ideal_ballast=ideal_ballast,
         sim_time_s=float(t[-1]), wall_time_s=rec["wall_time_s"], record=rec,
+        physics=closed_loop_physics(loop, rec),
     )
 
 
@@ -721,9 +735,10 @@ class TrackResult:
     wall_time_s: float  # s of stepping, after the set-up (setup_time_s)
     joint_angles: np.ndarray | None = None  # theta_2..theta_5 (rad), (n, 4)
     setup_time_s: float = 0.0  # s to install the callbacks and load the compiled loop before stepping
+    physics: dict = field(default_factory=dict)  # closed_loop_physics(): recoil, limiter, joint range
 
     def summary(self) -> dict:
-        return {"path": self.path.name, "rmse_m": [float(v) for v in self.rmse_m], "rmse_3d_m": self.rmse_3d_m,
+        return {**self.physics, "path": self.path.name, "rmse_m": [float(v) for v in self.rmse_m], "rmse_3d_m": self.rmse_3d_m,
                 "mean_speed_mps": self.mean_speed_mps, "duration_s": self.duration_s,
                 "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s, "setup_time_s": self.setup_time_s}
 
@@ -779,4 +794,4 @@ def run_track(path, *, duration: float | None = None, params: FishParams | None 
                        command=rec["command"], rmse_m=np.asarray(metrics.rmse(err)), rmse_3d_m=metrics.rmse_3d(err),
                        mean_speed_mps=mean_speed, duration_s=dur, sim_time_s=float(t[-1]),
                        wall_time_s=rec["wall_time_s"], joint_angles=rec["joint_angles"],
-                       setup_time_s=rec["setup_time_s"])
+                       setup_time_s=rec["setup_time_s"], physics=closed_loop_physics(loop, rec))

@@ -248,9 +248,10 @@ def fin_forces_core(
         dt: time step (s); 0 turns the stability limiter off.
         m_eff_centre, m_eff_te: effective mass of the model at the fin centre and
             trailing edge along n (kg), 1 / (a^T M^-1 a) with a = J^T n.
-        out: (10,) written in place: [0:3] force at the fin centre (lift),
+        out: (11,) written in place: [0:3] force at the fin centre (lift),
             [3:6] force at the trailing edge (reactive), [6] thrust along the
-            head's x (N), [7] lift F_J (N), [8] U (m/s), [9] alpha (rad).
+            head's x (N), [7] lift F_J (N), [8] U (m/s), [9] alpha (rad),
+            [10] the limiter's ratio c dt / m_eff (> 1: a force was capped).
     """
     tx, ty, tz = fin_xmat[0], fin_xmat[3], fin_xmat[6]
     nx, ny, nz = fin_xmat[1], fin_xmat[4], fin_xmat[7]
@@ -278,7 +279,8 @@ def fin_forces_core(
     # force is capped at what stops v_n within one step: factor 1 / max(1, c dt / m_eff).
     # It is exactly 1 in swimming (c dt / m_eff ~ 0.1-0.5), so the force law is unchanged there.
     c_lift = lift_scale * 2.0 * math.pi * rho * span * half_chord * abs(wt)
-    F_J *= lift_scale / max(1.0, c_lift * dt / m_eff_centre)
+    ratio_lift = c_lift * dt / m_eff_centre
+    F_J *= lift_scale / max(1.0, ratio_lift)
     out[0] = F_J * nx
     out[1] = F_J * ny
     out[2] = F_J * nz
@@ -287,7 +289,8 @@ def fin_forces_core(
     w = v_te[0] * nx + v_te[1] * ny + v_te[2] * nz
     u_h = v_te[0] * tx + v_te[1] * ty + v_te[2] * tz
     c_t, c_n = lighthill_coefficients(w, u_h, m_v)
-    c_n /= max(1.0, m_v * u_h * dt / m_eff_te)  # stability limiter, as for F_J
+    ratio_te = m_v * u_h * dt / m_eff_te
+    c_n /= max(1.0, ratio_te)  # stability limiter, as for F_J
     out[3] = c_t * tx + c_n * nx
     out[4] = c_t * ty + c_n * ny
     out[5] = c_t * tz + c_n * nz
@@ -295,6 +298,7 @@ def fin_forces_core(
     out[7] = F_J
     out[8] = U
     out[9] = alpha
+    out[10] = max(ratio_lift, ratio_te)
 
 
 def added_mass_core(jacp, jacr, jacp_dot, jacr_dot, xmat, mass, inertia, qvel, kirchhoff, A, f):
@@ -420,6 +424,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 _CALLBACK_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+LAST_SIZE = 13  # length of Hydro.last
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 # mjData fields the callback reads or writes, with their row width.
 DATA_FIELDS = (
@@ -541,7 +546,9 @@ class Hydro:
         self.m_rownnz = np.array(model.M_rownnz, dtype=np.int64)
         self.m_colind = np.array(model.M_colind, dtype=np.int64)
         self.site_objtype = int(mujoco.mjtObj.mjOBJ_SITE)
-        self.last = np.zeros(10)
+        # fin read-out (fin_forces_core's 11 entries), then [11] evaluations and [12] evaluations
+        # in which the stability limiter capped a force, counted since reset_limiter_count()
+        self.last = np.zeros(LAST_SIZE)
         self.native = False  # set by installed(): True when robofish_mj.native runs this model
         self.error: BaseException | None = None
         self._views: dict[int, tuple] = {}
@@ -617,6 +624,8 @@ class Hydro:
         m_c = self.effective_mass(lib, m_ptr, d_ptr, ids.fin_centre, normal)
         m_te = self.effective_mass(lib, m_ptr, d_ptr, ids.fin_te, normal)
         fin_forces_core(fxmat, xmat[ids.head], self._vel_c[3:], self._vel_te[3:], out, *self.fin_args, self.dt, m_c, m_te)
+        out[11] += 1.0
+        out[12] += out[10] > 1.0
         # One call: lift + reactive at the fin centre, plus the reactive force's moment arm.
         pc = site_xpos[ids.fin_centre]
         arm = site_xpos[ids.fin_te] - pc
@@ -656,6 +665,17 @@ class Hydro:
         np.dot(direction, self._jac, out=self._a)
         lib.mj_solveM(m_ptr, d_ptr, P["_x"], P["_a"], 1)
         return 1.0 / max(float(self._a @ self._x), 1e-12)
+
+    def reset_limiter_count(self) -> None:
+        """Start counting the limiter's activity afresh."""
+        self.last[11:13] = 0.0
+
+    def limiter_active_fraction(self) -> float:
+        """Fraction of callback evaluations since :meth:`reset_limiter_count` in which the fin-force
+        stability limiter capped a force (0 = never; NaN before any evaluation). Counted per
+        evaluation (RK4: per stage); threads of a rollout share the counters."""
+        n = self.last[11]
+        return float(self.last[12] / n) if n > 0 else math.nan
 
     def check(self) -> None:
         """Raise the exception the callback swallowed, if any (ctypes callbacks cannot raise)."""

@@ -345,7 +345,7 @@ if numba is not None:
 
         The same steps as hydro.Hydro.apply: added mass, buoyancy per geom, fin-centre and
         trailing-edge velocities, fin_forces_core, one mj_applyFT at the fin centre
-        with the reactive force's moment about it. Writes the read-out into ``out`` (10,).
+        with the reactive force's moment about it. Writes the read-out into ``out`` (hydro.LAST_SIZE,).
         """
         if iprm[I_ADDED_MASS] != 0:
             added_mass_kernel(m, d, iprm, fprm, fns)
@@ -379,7 +379,7 @@ if numba is not None:
         nv = iprm[I_NV]
         m_c = effective_mass(m, d, fc, nx, ny, nz, nv, fns[2], fns[3])
         m_te = effective_mass(m, d, te, nx, ny, nz, nv, fns[2], fns[3])
-        r = np.zeros(10)
+        r = np.zeros(11)
         fin_forces_core(
             fin_xmat, head_xmat, s[12:15], s[18:21], r, iprm[I_FIXED] != 0,
             fprm[F_INFLOW], fprm[F_RHO], fprm[F_SPAN], fprm[F_HALF_CHORD], fprm[F_LIFT], fprm[F_REACTIVE],
@@ -399,8 +399,11 @@ if numba is not None:
         s[7] = pc[1]
         s[8] = pc[2]
         _call_applyft(fns[0], m, d, sp, sp + 8 * 3, sp + 8 * 6, iprm[I_FIN_BODY], qfrc)
-        for i in range(10):
+        for i in range(11):
             out[i] = r[i]
+        out[11] += 1.0
+        if r[10] > 1.0:
+            out[12] += 1.0
 
     @numba.njit(cache=True)
     def dispatch(m, d, table_addr, head_addr):
@@ -411,7 +414,7 @@ if numba is not None:
             if table[i, 0] == m:
                 iprm = numba.carray(_as_voidptr(table[i, 1]), (NI,), np.int64)
                 fprm = numba.carray(_as_voidptr(table[i, 2]), (NF,), np.float64)
-                out = numba.carray(_as_voidptr(table[i, 3]), (10,), np.float64)
+                out = numba.carray(_as_voidptr(table[i, 3]), (hydro.LAST_SIZE,), np.float64)
                 apply_kernel(m, d, iprm, fprm, out, head[2:])
                 return
         if head[1] != 0:

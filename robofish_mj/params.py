@@ -274,11 +274,14 @@ class Gait:
 
     # f_T: tail-beat frequency (Hz). P: 2.857 Hz; carp range 1.818-2.857 Hz.
     frequency: float = 2.857
-    # Theta_2..Theta_4: servo reference amplitudes (deg). C: 0.19 m/s head-first at St 0.43
-    # (SPEC §5.2 started from (10, 15, 20); growing toward the tail lowers St).
-    amplitudes_deg: tuple[float, float, float] = (3.0, 8.0, 24.0)
-    # Delta: phase lag between successive servo joints (rad). A, SPEC §2.
-    phase_lag: float = math.pi / 4
+    # Theta_2..Theta_4: servo reference amplitudes (deg). Calibrated with the phase lag below on
+    # the fish with added mass: 0.184 m/s from rest at St 0.27, head yaw 1.8 deg, snout 0.017 BL
+    # (docs/decisions.md, "Forward gait").
+    amplitudes_deg: tuple[float, float, float] = (9.0, 7.0, 21.0)
+    # Delta: phase lag between successive servo joints (rad). Calibrated: a quarter period lets
+    # joint 2 cancel the recoil of joints 3-4 on the head (Lighthill's recoil argument); pi/4 left
+    # the head yawing 15 deg per beat.
+    phase_lag: float = math.pi / 2
     # beta_turn: bias on every driven joint for CCW (+) / CW (-) turns (deg). A, SPEC §1.5.
     turn_bias_deg: float = 15.0
     # A_max: raw-torque amplitude of the torque drive (N m). A, SPEC §2.

@@ -252,6 +252,7 @@ class OpenLoop:
     def __enter__(self) -> "OpenLoop":
         self._ctx = hydro.installed(self.model, self.params)
         self.hydro = self._ctx.__enter__()
+        self.hydro.reset_limiter_count()
         self._mujoco.mj_forward(self.model, self.data)
         return self
 
@@ -322,7 +323,8 @@ class _Recorder:
         return Trajectory(
             t=r["t"][:k], position_ned=r["pos"][:k], euler_ned=r["eul"][:k], velocity_body=r["vel"][:k],
             joint_angles=r["q"][:k], fin_thrust=r["thrust"][:k], tail_tip_ned=r["tip"][:k],
-            frequency=run.params.gait.frequency, wall_time_s=wall, model="mujoco", extra={"ballast": r["bal"][:k]},
+            frequency=run.params.gait.frequency, wall_time_s=wall, model="mujoco",
+            extra={"ballast": r["bal"][:k], "limiter_active_fraction": run.hydro.limiter_active_fraction()},
             **fishmodel.snout_geometry(run.params),
         )
 

@@ -18,12 +18,30 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Trajectory", "unwrap_yaw"]
+__all__ = ["Trajectory", "moving_mean", "unwrap_yaw"]
 
 
 def unwrap_yaw(yaw):
     """Continuous yaw (rad) from wrapped samples, shape (n,)."""
     return np.unwrap(np.asarray(yaw, dtype=float))
+
+
+def moving_mean(t: np.ndarray, y: np.ndarray, window: float) -> np.ndarray:
+    """Centred moving mean of y (n,) or (n, k) over ``window`` seconds of the sample times t (n,).
+
+    Near the ends the full window is kept and shifted inside the record (a
+    shrinking window would let the tail-beat ripple back in at the last samples).
+    Over one tail-beat period it removes the beat and its harmonics and keeps
+    any trend slower than the beat (a turn, a path's weave) nearly whole.
+    """
+    y = np.asarray(y, dtype=float)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    n = min(max(1, int(round(window / dt))), y.shape[0])
+    if n <= 1:
+        return y.copy()
+    c = np.concatenate((np.zeros((1,) + y.shape[1:]), np.cumsum(y, axis=0)))
+    lo = np.clip(np.arange(y.shape[0]) - n // 2, 0, y.shape[0] - n)
+    return (c[lo + n] - c[lo]) / n
 
 
 @dataclass
@@ -130,32 +148,38 @@ class Trajectory:
     def recoil(self, mask: np.ndarray) -> dict:
         """How much the head moves within a beat, over the whole cycles of ``mask``.
 
+        Each signal's beat-scale part is what a one-period moving mean leaves
+        (:func:`moving_mean`): the mean swimming path, a turn or a path's slow weave
+        are taken out, the tail beat is kept. Amplitudes are half the per-cycle
+        peak-to-peak of that part, averaged over the cycles.
+
         Returns:
-            head_yaw_amplitude_deg: half the per-cycle peak-to-peak of the head's heading
-                about its least-squares line over the window (turning taken out), mean over cycles;
-            snout_amplitude_bl: half the per-cycle peak-to-peak of the snout's excursion across
-                the cycle-mean heading, in body lengths (NaN when ``nose_ahead_m`` is unknown);
-            surge_ripple: half the per-cycle peak-to-peak of the surge speed u over its cycle
-                mean (-), mean over cycles (NaN when the fish does not swim forward).
+            head_yaw_amplitude_deg: of the head's heading (deg);
+            snout_amplitude_bl: of the snout's position across the beat-averaged heading,
+                in body lengths (NaN when ``nose_ahead_m`` is unknown);
+            surge_ripple: of the surge speed u, over its cycle mean (-) (NaN when the fish
+                does not swim forward).
             Real fish: snout 0.004-0.012 BL at 0.7-2.4 BL/s (largemouth bass, Jayne & Lauder 1995).
         """
         cyc = self.cycles(mask)
-        nan = {"head_yaw_amplitude_deg": math.nan, "snout_amplitude_bl": math.nan, "surge_ripple": math.nan}
-        if not cyc:
-            return nan
+        if not cyc or self.frequency <= 0:
+            return {"head_yaw_amplitude_deg": math.nan, "snout_amplitude_bl": math.nan, "surge_ripple": math.nan}
+        period = 1.0 / self.frequency
         yaw = unwrap_yaw(self.euler_ned[:, 2])
-        sel = np.concatenate(cyc)
-        line = np.polyval(np.polyfit(self.t[sel], yaw[sel], 1), self.t)
-        yaw_amp = float(np.degrees(np.mean([0.5 * np.ptp(yaw[c] - line[c]) for c in cyc])))
+        yaw_beat = yaw - moving_mean(self.t, yaw, period)
+        yaw_amp = float(np.degrees(np.mean([0.5 * np.ptp(yaw_beat[c]) for c in cyc])))
         snout = math.nan
         if math.isfinite(self.nose_ahead_m):
             xy = self.position_ned[:, :2] + self.nose_ahead_m * np.column_stack([np.cos(yaw), np.sin(yaw)])
-            snout = 0.5 * self._lateral_swing(mask, xy) / self.body_length_m
+            psi = yaw - yaw_beat
+            lateral = np.sum((xy - moving_mean(self.t, xy, period)) * np.column_stack([-np.sin(psi), np.cos(psi)]),
+                             axis=1)
+            snout = float(np.mean([0.5 * np.ptp(lateral[c]) for c in cyc])) / self.body_length_m
         u = self.velocity_body[:, 0]
         ripple = [0.5 * np.ptp(u[c]) / np.mean(u[c]) for c in cyc if np.mean(u[c]) > 1e-6]
         return {
             "head_yaw_amplitude_deg": yaw_amp,
-            "snout_amplitude_bl": float(snout),
+            "snout_amplitude_bl": snout,
             "surge_ripple": float(np.mean(ripple)) if len(ripple) == len(cyc) else math.nan,
         }
 
@@ -191,6 +215,8 @@ class Trajectory:
             "max_abs_roll_deg": float(np.max(np.abs(att[:, 0]))),
             "final_position_m": [float(v) for v in pos[-1]],
             **self.recoil(half),
+            # fraction of callback evaluations in which the fin-force stability limiter capped a force
+            "limiter_active_fraction": float(self.extra.get("limiter_active_fraction", math.nan)),
             "sim_time_s": float(self.t[-1] - self.t[0]),
             "wall_time_s": float(self.wall_time_s),
         }
