@@ -55,7 +55,9 @@ JSON keys (``--json``):
     relative_difference of the surge speed), evaluations, generations, popsize,
     duration_s, seed, backend, design, history (one entry per evaluation:
     evaluation, generation, the variables, value, feasible, violation (0 when
-    feasible), error, best_value so far), plot.
+    feasible), error, best_value so far), map (with ``--map``: the rows of
+    the sweep around the best, ``robofish sweep``'s CSV columns plus feasible;
+    else null), plot.
 """
 
 from __future__ import annotations
@@ -327,49 +329,50 @@ def resimulate(problem: Problem, best: dict, duration: float):
     return out, traj
 
 
-def read_map(path: str) -> list[dict]:
-    """The rows of a ``robofish sweep`` CSV with finite speed, CoT, Strouhal and tail amplitude.
+def design_map(problem: Problem, best: dict, backend, *, shape: tuple[int, int], duration: float) -> list[dict]:
+    """``robofish sweep`` rows around the best design: frequency x amplitude scale of its gait.
 
-    Raises:
-        ValueError: not a sweep CSV, or fewer than 3 usable rows.
+    Frequencies span FREQUENCY_HZ; amplitude scales run from 0.25 up to the
+    scale at which the largest servo amplitude reaches 35 deg, so every cell
+    keeps the joint limit and the best sits at scale 1. ``shape`` is (number of
+    frequencies, number of scales), each >= 2. The rows also carry
+    "feasible" (the roll / pitch limits of ``problem``).
     """
-    import csv
+    from . import sweep
 
-    need = ("frequency_Hz", "tail_amplitude_m", "surge_speed_mps", "cost_of_transport", "strouhal")
-    with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
-        missing = [k for k in need if k not in (reader.fieldnames or [])]
-        if missing:
-            raise ValueError(f"--map {path}: not a robofish sweep CSV (no column {', '.join(missing)})")
-        rows = []
-        for r in reader:
-            try:
-                vals = {k: float(r[k]) for k in need}
-            except (TypeError, ValueError):
-                continue
-            if all(math.isfinite(v) for v in vals.values()):
-                rows.append(vals)
-    if len(rows) < 3:
-        raise ValueError(f"--map {path}: needs >= 3 swept points with finite values, got {len(rows)}")
+    nf, na = shape
+    c = Candidate(best["frequency_Hz"], tuple(best["amplitudes_deg"]), best["phase_lag_deg"], tuple(best["link_lengths_m"]))
+    top = min(5.0, AMPLITUDE_DEG[1] / max(max(c.amplitudes_deg), 1e-9))  # 5: the largest scale a gait takes
+    points = sweep.plan(problem.fish(c), frequencies=list(np.linspace(*FREQUENCY_HZ, nf)),
+                        amplitude_scales=list(np.linspace(min(0.25, top), top, na)))
+    rows = sweep.collect(points, backend.run(sweep.jobs(points), duration=duration))
+    limits = Problem(max_roll_deg=problem.max_roll_deg, max_pitch_deg=problem.max_pitch_deg)  # attitude only
+    for r in rows:
+        r["feasible"] = not r["error"] and limits.violation(r) == 0.0
     return rows
 
 
-def write_plot(result: dict, traj, path: str, *, map_rows: list[dict] | None = None) -> None:
-    """Convergence, the best gait's link angles and, with ``map_rows``, the speed and CoT design maps; PNG, atomic.
+def _map_shape(text: str) -> tuple[int, int]:
+    try:
+        nf, na = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--map must be NFxNA, e.g. 9x7 (frequencies x amplitude scales), got {text!r}") from None
+    if not (2 <= nf <= 100 and 2 <= na <= 100):
+        raise argparse.ArgumentTypeError(f"--map needs 2..100 frequencies and 2..100 amplitude scales, got {text!r}")
+    return nf, na
 
-    The maps are the sweep's points over frequency x tail-tip half amplitude
-    (measured), with the Strouhal band 0.2-0.4 hatched and the best design
-    starred at its own frequency and tail amplitude (the sweep varies only the
-    default gait's amplitude scale, so the colour under the star is the default
-    shape's, not the best's; its own value is written beside it).
-    """
+
+def write_plot(result: dict, traj, path: str, *, map_rows: list[dict] | None = None) -> None:
+    """Convergence, the best gait's link angles and, with ``map_rows`` (:func:`design_map`), the speed and
+    CoT maps around the best (Strouhal band 0.2-0.4 hatched, cells over the attitude limits crossed, the best
+    starred at its frequency and scale 1); PNG, atomic."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from ..outputs import save_figure
-    from .sweep import STROUHAL_BAND
+    from .sweep import draw_map
 
     nrows = 2 if map_rows else 1
     fig, axes = plt.subplots(nrows, 2, figsize=(11, 4.2 * nrows), constrained_layout=True, squeeze=False)
@@ -404,24 +407,15 @@ def write_plot(result: dict, traj, path: str, *, map_rows: list[dict] | None = N
     ax.set_xlabel("time (s)")
     ax.set_ylabel("link angle (deg)")
     if map_rows:
-        f = np.array([r["frequency_Hz"] for r in map_rows])
-        a = np.array([r["tail_amplitude_m"] for r in map_rows]) * 1e3
-        st = np.array([r["strouhal"] for r in map_rows])
-        for ax, (key, name) in zip(axes[1], (("surge_speed_mps", "surge speed (m/s)"), ("cost_of_transport", "cost of transport (-)"))):
-            z = np.array([r[key] for r in map_rows])
-            tc = ax.tricontourf(f, a, z, levels=12, cmap="viridis")
-            fig.colorbar(tc, ax=ax, label=name)
-            ax.tricontourf(f, a, st, levels=list(STROUHAL_BAND), colors="none", hatches=["//"])
-            cs = ax.tricontour(f, a, st, levels=list(STROUHAL_BAND), colors="w", linewidths=1.2, linestyles="--")
-            ax.clabel(cs, fmt=lambda v: f"St {v:g}", fontsize=7)
-            ax.plot(f, a, ".", color="w", ms=3, alpha=0.6)
-            if b is not None and b.get(key) is not None and b.get("tail_amplitude_m") is not None:
-                ax.plot(b["frequency_Hz"], b["tail_amplitude_m"] * 1e3, "*", color="C1", mec="k", ms=16)
-                ax.annotate(f"best: {b[key]:.3g}", (b["frequency_Hz"], b["tail_amplitude_m"] * 1e3), xytext=(6, 6),
-                            textcoords="offset points", color="w", fontsize=8)
-            ax.set_xlabel("tail-beat frequency (Hz)")
-            ax.set_ylabel("tail-tip half amplitude (mm)")
-            ax.set_title(f"{name}: sweep of the default gait; Strouhal 0.2-0.4 hatched", fontsize=9)
+        lag = map_rows[0]["phase_lag_rad"]
+        bad = [r for r in map_rows if not r["feasible"]]
+        for ax, key in zip(axes[1], ("surge_speed_mps", "cost_of_transport")):
+            draw_map(fig, ax, map_rows, key, lag, ylabel="amplitude scale of the best gait (-)")
+            if bad:
+                ax.plot([r["frequency_Hz"] for r in bad], [r["amplitude_scale"] for r in bad], "x", color="C3", ms=5,
+                        label="|roll| or |pitch| over the limit")
+            ax.plot(b["frequency_Hz"], 1.0, "*", color="C1", mec="k", ms=16, label=f"optimised: {b[key]:.3g}")
+            ax.legend(fontsize=7, loc="lower right")
     save_figure(fig, path, dpi=100)
 
 
@@ -450,8 +444,9 @@ def register(subparsers) -> None:
     _common.add_backend_arguments(parser)
     parser.add_argument("--plot", metavar="FILE", default=None,
                         help="PNG: convergence and the best gait's link angles (atomic)")
-    parser.add_argument("--map", metavar="CSV", default=None,
-                        help="a robofish sweep CSV: add its speed and CoT maps (Strouhal band, best starred) to --plot")
+    parser.add_argument("--map", metavar="NFxNA", type=_map_shape, default=None,
+                        help="add speed and CoT maps around the best to --plot: NF frequencies x NA amplitude scales "
+                             "of its gait (NF x NA more swims), Strouhal band drawn, best starred")
     parser.add_argument("--force", action="store_true", help="replace the --plot FILE if it exists")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.set_defaults(func=run)
@@ -466,12 +461,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--map draws on the --plot figure; give --plot FILE.png too")
     if args.plot is not None:
         check_output_path(args.plot, force=args.force, suffixes=(".png",), option="--plot")
-    map_rows = read_map(args.map) if args.map is not None else None
     if args.popsize is not None and args.popsize > args.budget:
         raise ValueError(f"--popsize {args.popsize} exceeds --budget {args.budget}")
+    map_rows = None
     with _common.open_backend(args) as backend:
         result = optimize(problem, budget=args.budget, duration=args.duration, seed=args.seed, backend=backend,
                           popsize=args.popsize)
+        if args.map is not None and result["best"] is not None:
+            map_rows = design_map(problem, result["best"], backend, shape=args.map, duration=args.duration)
+    result["map"] = map_rows
     traj = None
     result["resimulated"] = None
     if result["best"] is not None:

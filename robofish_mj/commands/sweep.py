@@ -43,6 +43,7 @@ METRICS = (
 STROUHAL_MAPS = ("surge_speed_mps", "cost_of_transport")
 STROUHAL_BAND = (0.2, 0.4)
 MAX_LABELLED_CELLS = 100  # maps with more cells carry no per-cell numbers
+MAX_PRINTED_ROWS = 100  # larger sweeps print no table (the CSV has it)
 COLUMNS = (
     "frequency_Hz", "amplitude_scale", "phase_lag_rad", "surge_speed_mps", "mean_speed_mps", "mean_thrust_N",
     "strouhal", "tail_amplitude_m", "mean_power_W", "cost_of_transport", "max_abs_roll_deg", "max_abs_pitch_deg",
@@ -131,32 +132,44 @@ def write_heatmaps(rows: Sequence[dict], prefix: str) -> list[str]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     from ..outputs import save_figure
 
-    freqs = sorted({r["frequency_Hz"] for r in rows})
-    amps = sorted({r["amplitude_scale"] for r in rows})
     lags = sorted({r["phase_lag_rad"] for r in rows})
-    labels = dict(METRICS)
     written = []
     for lag, key, path in heatmap_paths(prefix, lags):
-        grid = _grid(rows, key, lag, freqs, amps)
         fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", extent=_extent(freqs, amps))
-        ax.set_xlabel("tail-beat frequency (Hz)")
-        ax.set_ylabel("amplitude scale (-)")
-        ax.set_title(f"{labels[key]}, phase lag {math.degrees(lag):.0f} deg")
-        fig.colorbar(im, ax=ax)
-        if key in STROUHAL_MAPS:
-            draw_strouhal_band(ax, freqs, amps, _grid(rows, "strouhal", lag, freqs, amps))
-        if grid.size <= MAX_LABELLED_CELLS:
-            for (j, i), v in np.ndenumerate(grid):
-                if np.isfinite(v):
-                    ax.text(_centre(freqs, i), _centre(amps, j), f"{v:.3g}", ha="center", va="center", color="w", fontsize=7)
+        draw_map(fig, ax, rows, key, lag)
         save_figure(fig, path, dpi=100)
         written.append(path)
     return written
+
+
+def draw_map(fig, ax, rows: Sequence[dict], key: str, lag: float, *, ylabel: str = "amplitude scale (-)") -> None:
+    """One metric of the rows at one phase lag as a frequency x amplitude-scale heatmap on ``ax``.
+
+    Cells carry their values when there are at most MAX_LABELLED_CELLS; the
+    speed and cost-of-transport maps (STROUHAL_MAPS) get the Strouhal band.
+    """
+    import numpy as np
+
+    freqs = sorted({r["frequency_Hz"] for r in rows})
+    amps = sorted({r["amplitude_scale"] for r in rows})
+    label = dict(METRICS)[key]
+    grid = _grid(rows, key, lag, freqs, amps)
+    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", extent=_extent(freqs, amps))
+    ax.set_xlabel("tail-beat frequency (Hz)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"{label}, phase lag {math.degrees(lag):.0f} deg")
+    fig.colorbar(im, ax=ax)
+    if key in STROUHAL_MAPS:
+        ff, aa = np.meshgrid(freqs, amps)
+        draw_strouhal_band(ax, ff, aa, _grid(rows, "strouhal", lag, freqs, amps))
+        ax.set_title(f"{label}, phase lag {math.degrees(lag):.0f} deg\nhatched: Strouhal {STROUHAL_BAND[0]:g}-{STROUHAL_BAND[1]:g}")
+    if grid.size <= MAX_LABELLED_CELLS:
+        for (j, i), v in np.ndenumerate(grid):
+            if np.isfinite(v):
+                ax.text(_centre(freqs, i), _centre(amps, j), f"{v:.3g}", ha="center", va="center", color="w", fontsize=7)
 
 
 def _grid(rows, key: str, lag: float, freqs, amps):
@@ -170,20 +183,25 @@ def _grid(rows, key: str, lag: float, freqs, amps):
     return grid
 
 
-def draw_strouhal_band(ax, freqs, amps, strouhal) -> None:
-    """Hatch STROUHAL_BAND on a frequency x amplitude map and draw its two St contours (labelled).
+def draw_strouhal_band(ax, x, y, strouhal) -> None:
+    """Hatch STROUHAL_BAND on a map and draw its two St contours (dashed, labelled).
 
-    ``strouhal`` is the (len(amps), len(freqs)) grid of swept Strouhal numbers;
-    nothing is drawn on a grid with fewer than 2 points along an axis.
+    ``x``, ``y`` and ``strouhal`` are the points' coordinates and Strouhal
+    numbers, any equal shapes (a grid or scattered points: triangulated);
+    non-finite St values are left out; nothing is drawn with fewer than 3 points.
     """
     import numpy as np
 
-    if len(freqs) < 2 or len(amps) < 2 or not np.isfinite(strouhal).any():
+    x, y, st = (np.ravel(np.asarray(v, dtype=float)) for v in (x, y, strouhal))
+    ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(st)
+    if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
         return
+    x, y, st = x[ok], y[ok], st[ok]
     lo, hi = STROUHAL_BAND
-    st = np.where(np.isfinite(strouhal), strouhal, np.nanmax(strouhal) + 1.0)
-    ax.contourf(freqs, amps, st, levels=[lo, hi], colors="none", hatches=["//"])
-    cs = ax.contour(freqs, amps, st, levels=[lo, hi], colors="w", linewidths=1.2, linestyles="--")
+    band = ax.tricontourf(x, y, st, levels=[lo, hi], colors="none", hatches=["//"])
+    band.set_edgecolor((1, 1, 1, 0.5))
+    band.set_linewidth(0)
+    cs = ax.tricontour(x, y, st, levels=[lo, hi], colors="w", linewidths=1.2, linestyles="--")
     ax.clabel(cs, fmt=lambda v: f"St {v:g}", fontsize=7)
 
 
@@ -272,6 +290,10 @@ def run(args: argparse.Namespace) -> int:
         _common.print_json({"rows": rows, "csv": args.csv, "plots": written})
         return 0
     print(f"{len(rows)} swims of {args.duration:g} s; wrote {args.csv}" + (f", {', '.join(written)}" if written else ""))
+    if len(rows) > MAX_PRINTED_ROWS:
+        failed = sum(1 for r in rows if r["error"])
+        print(f"({len(rows)} rows: see the CSV; {failed} diverged)")
+        return 0
     print(f"{'f (Hz)':>7} {'amp':>5} {'lag':>5} {'U (m/s)':>8} {'T (N)':>8} {'St':>6} {'CoT':>7}")
     for r in rows:
         print(f"{r['frequency_Hz']:7.3f} {r['amplitude_scale']:5.2f} {math.degrees(r['phase_lag_rad']):5.0f} "
