@@ -17,6 +17,10 @@ Backends:
            callback is a per-process MuJoCo global: each worker installs its own
            (``hydro.installed`` inside :func:`evaluate`). Needs
            ``pip install 'robofish-mj[cluster]'``.
+    warp   every job a world of one MuJoCo Warp batch (``robofish_mj.warp``), on
+           ``cuda`` when Warp finds a GPU, else on Warp's CPU device; float32,
+           checked against the C path in tests/test_warp.py. Needs
+           ``pip install 'robofish-mj[gpu]'``.
 
 The interface (how another backend, e.g. a GPU batch, plugs in):
 
@@ -39,6 +43,7 @@ is called as jobs finish. :func:`create` builds a backend by name and
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -73,12 +78,14 @@ class Backend(Protocol):
 
 
 def evaluate(jobs: Sequence[Job], *, duration: float, record_every: int = 5, nthread: int | None = None,
-             native: bool | None = None) -> list[dict]:
+             native: bool | None = None, simulate: Callable | None = None) -> list[dict]:
     """Swim ``jobs`` in one batch (``batch.simulate``, errors recorded); one summary dict per job.
 
     A job whose params cannot be built into a model (``model.derive`` raises
     ValueError, e.g. link lengths that leave no room for the hull's centre of
     gravity) gets that message as its ``error`` and NaN metrics; the others run.
+    ``simulate`` replaces ``batch.simulate`` (and its ``nthread``/``native``) by another
+    batch function with its other keywords, e.g. ``robofish_mj.warp.simulate``.
 
     Returns:
         len(jobs) dicts: ``batch.FishRun.summary`` plus "error" (str or None).
@@ -96,10 +103,11 @@ def evaluate(jobs: Sequence[Job], *, duration: float, record_every: int = 5, nth
             continue
         ok.append(i)
     if ok:
-        runs = batch.simulate(
+        run_batch = simulate or functools.partial(batch.simulate, nthread=nthread, native=native)
+        runs = run_batch(
             [jobs[i].params for i in ok], gaits=[jobs[i].gait for i in ok],
-            amplitude_scales=[jobs[i].amplitude_scale for i in ok], duration=duration, nthread=nthread,
-            native=native, record_every=record_every, errors="record",
+            amplitude_scales=[jobs[i].amplitude_scale for i in ok], duration=duration,
+            record_every=record_every, errors="record",
         )
         for i, r in zip(ok, runs):
             out[i] = dict(r.summary, error=r.error)
@@ -218,7 +226,15 @@ class RayBackend(_Closing):
         self._started = False
 
 
-BACKENDS: dict[str, Callable[..., Backend]] = {"local": LocalBackend, "ray": RayBackend}
+def _warp_backend(**options) -> Backend:
+    """``warp``: every job a world of one MuJoCo Warp batch, on CUDA or Warp's CPU device
+    (``robofish_mj.warp.backend.WarpBackend``; needs ``pip install 'robofish-mj[gpu]'``)."""
+    from .warp.backend import WarpBackend
+
+    return WarpBackend(**options)
+
+
+BACKENDS: dict[str, Callable[..., Backend]] = {"local": LocalBackend, "ray": RayBackend, "warp": _warp_backend}
 
 
 def register(name: str, factory: Callable[..., Backend]) -> None:

@@ -102,8 +102,10 @@ def add_backend_arguments(parser) -> None:
     from ..execution import BACKENDS
 
     parser.add_argument("--backend", choices=tuple(BACKENDS), default="local",
-                        help="where the swims run: local threads (default) or Ray tasks, one chunk per task "
-                             "(joins RAY_ADDRESS if set, else starts a local Ray; needs robofish-mj[cluster])")
+                        help="where the swims run: local threads (default), Ray tasks, one chunk per task "
+                             "(joins RAY_ADDRESS if set, else starts a local Ray; needs robofish-mj[cluster]), or "
+                             "warp: all swims as one MuJoCo Warp batch on the GPU, else Warp's CPU device "
+                             "(needs robofish-mj[gpu])")
     parser.add_argument("--threads", type=ranged_int("--threads", 1, 1024), default=None,
                         help="rollout threads of --backend local (default: all cores)")
 

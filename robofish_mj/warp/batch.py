@@ -13,9 +13,9 @@ Per-world parameters. Fish with different params compile to different MjModels;
 their MuJoCo Warp fields must differ only in arrays MuJoCo Warp batches per world
 (its ``array("*", ...)`` fields: masses, inertias, positions, sizes, gains, opt
 arrays). Others (e.g. ``geom_fluid``, the ellipsoid fluid coefficients, which
-change with the hull's shape) cannot vary within one batch: a ValueError says
-which field, and those fish need separate calls. Fluid and fin parameters of
-the callback are per world always. All fish share the time step and integrator.
+change with the hull's shape) cannot vary within one model: :func:`simulate`
+runs such fish as consecutive batches (:func:`partition`). Fluid, fin and added-mass
+parameters of the callback are per world always. All fish share the time step and integrator.
 
 Sampling. After ``mujoco_warp.step`` the Data holds what C MuJoCo's does after
 ``mj_step``: poses and velocities of the step's forward pass, qpos/qvel of the
@@ -47,11 +47,14 @@ from ..swim import DivergenceError, MAX_QVEL
 from ..trajectory import Trajectory
 from .hydro_kernel import WarpHydro
 
-__all__ = ["simulate", "put_fish", "default_device", "FishBatch"]
+__all__ = ["simulate", "put_fish", "partition", "default_device", "FishBatch"]
 
 NREC = 32  # floats recorded per world and sample (layout in _record)
 # Fields MuJoCo Warp does not batch but only reads for sleeping (off in robofish models).
 _UNUSED_UNBATCHED = {"dof_length"}
+# Mesh data: read only for collisions and rendering; ignored where no mesh geom collides
+# (the carp skin, robofish_mj.skin, is visual: contype = conaffinity = 0).
+_VISUAL_PREFIXES = ("mesh_", "oct_")
 _CHUNK_STEPS = 2000  # controls uploaded to the device this many steps at a time
 
 
@@ -65,7 +68,19 @@ def _batched(spec) -> bool:
     return warp_util.is_array_spec(spec) and getattr(spec, "shape", ())[:1] == ("*",)
 
 
-def _per_world_fields(obj, others, world_of, fields, prefix: str) -> None:
+def _ignored(name: str, visual_meshes: bool) -> bool:
+    return name in _UNUSED_UNBATCHED or (visual_meshes and name.startswith(_VISUAL_PREFIXES))
+
+
+def _visual_meshes(mjmodel) -> bool:
+    """True if no mesh geom of the model can collide (its meshes are for looks only)."""
+    import mujoco
+
+    mesh = mjmodel.geom_type == mujoco.mjtGeom.mjGEOM_MESH
+    return not np.any((mjmodel.geom_contype[mesh] | mjmodel.geom_conaffinity[mesh]) != 0)
+
+
+def _per_world_fields(obj, others, world_of, fields, prefix: str, visual_meshes: bool) -> None:
     """Set the arrays of ``obj`` (a mjw Model or Option) that differ across ``others`` to one row per world."""
     for f in fields:
         ref = getattr(obj, f.name)
@@ -75,7 +90,7 @@ def _per_world_fields(obj, others, world_of, fields, prefix: str) -> None:
         if all(v.shape == vals[0].shape and np.array_equal(v, vals[0]) for v in vals[1:]):
             continue
         if not _batched(f.type):
-            if f.name in _UNUSED_UNBATCHED:
+            if _ignored(f.name, visual_meshes):
                 continue
             raise ValueError(
                 f"these fish differ in MuJoCo Warp's {prefix}{f.name}, which it cannot vary per world; "
@@ -85,12 +100,49 @@ def _per_world_fields(obj, others, world_of, fields, prefix: str) -> None:
         setattr(obj, f.name, wp.array(rows, dtype=ref.dtype, device=ref.device))
 
 
-def put_fish(params, *, device=None):
+def _compile(params, device) -> dict:
+    """{params: (MjModel, mujoco_warp.Model)} for the distinct params of a list."""
+    out = {}
+    with wp.ScopedDevice(device):
+        for p in params:
+            if p not in out:
+                m = fishmodel.load(p)
+                out[p] = (m, mjw.put_model(m))
+    return out
+
+
+def _unbatched_key(mjmodel, wm) -> bytes:
+    """The fields of a MuJoCo Warp model that cannot vary per world, as bytes (equal bytes = one batch)."""
+    parts = [repr((wm.opt.integrator, wm.opt.timestep.numpy().tolist())).encode()]
+    visual = _visual_meshes(mjmodel)
+    for obj, fields in ((wm, dataclasses.fields(mjw_types.Model)), (wm.opt, dataclasses.fields(type(wm.opt)))):
+        for f in fields:
+            a = getattr(obj, f.name)
+            if isinstance(a, wp.array) and not _batched(f.type) and not _ignored(f.name, visual):
+                parts += [f.name.encode(), a.numpy().tobytes()]
+    return b"".join(parts)
+
+
+def partition(params, *, device=None, compiled=None) -> list[list[int]]:
+    """Indices of ``params`` grouped into batches that can share one MuJoCo Warp model (input order kept).
+
+    Fish that differ only in per-world fields (masses, gains, fin and fluid parameters, ...)
+    share a group; e.g. other hull shapes (MuJoCo Warp's unbatched ``geom_fluid``) start a new one.
+    """
+    compiled = compiled or _compile(params, device or default_device())
+    groups: dict = {}
+    for i, p in enumerate(params):
+        groups.setdefault(_unbatched_key(*compiled[p]), []).append(i)
+    return list(groups.values())
+
+
+def put_fish(params, *, device=None, compiled=None):
     """One batched MuJoCo Warp model for a list of fish (one world each) with the hydrodynamics installed.
 
     Args:
         params: FishParams per world, length nworld (equal params share one compiled model).
         device: Warp device (default :func:`default_device`).
+        compiled: ``{params: (MjModel, mujoco_warp.Model)}`` already built (else built here).
 
     Returns:
         (mjmodels, world_of, wmodel, hydro): the distinct compiled MjModels, the index of
@@ -98,22 +150,27 @@ def put_fish(params, *, device=None):
         :class:`WarpHydro` (``wmodel.callback.passive``).
 
     Raises:
-        ValueError: the fish differ in a field MuJoCo Warp cannot batch, or in time step/integrator.
+        ValueError: the fish differ in a field MuJoCo Warp cannot batch (see :func:`partition`),
+            or in time step or integrator.
     """
     device = device or default_device()
     keys: dict = {}
     world_of = [keys.setdefault(p, len(keys)) for p in params]
     distinct = list(keys)
-    mjmodels = [fishmodel.load(p) for p in distinct]
     for p in distinct:
         if (p.timestep, p.integrator) != (distinct[0].timestep, distinct[0].integrator):
             raise ValueError("all fish of a Warp batch need the same timestep and integrator")
+    compiled = dict(compiled or {})
+    compiled.update(_compile([p for p in distinct if p not in compiled], device))
+    mjmodels = [compiled[p][0] for p in distinct]
     with wp.ScopedDevice(device):
-        wms = [mjw.put_model(m) for m in mjmodels]
-        wm = wms[0]
+        # a fresh model for the batch (the compiled ones stay as they are), with per-world rows where fish differ
+        wm = mjw.put_model(mjmodels[0])
+        wms = [compiled[p][1] for p in distinct]
         if len(wms) > 1:
-            _per_world_fields(wm, wms, world_of, dataclasses.fields(mjw_types.Model), "")
-            _per_world_fields(wm.opt, [w.opt for w in wms], world_of, dataclasses.fields(type(wm.opt)), "opt.")
+            visual = all(_visual_meshes(m) for m in mjmodels)
+            _per_world_fields(wm, wms, world_of, dataclasses.fields(mjw_types.Model), "", visual)
+            _per_world_fields(wm.opt, [w.opt for w in wms], world_of, dataclasses.fields(type(wm.opt)), "opt.", visual)
         hyd = WarpHydro(mjmodels[0], list(params), nworld=len(params), device=device)
     wm.callback.passive = hyd
     return mjmodels, world_of, wm, hyd
@@ -214,13 +271,14 @@ class FishBatch:
             ``which`` (nworld,), the sequence of each world.
         record_every: steps between samples.
         device: Warp device.
+        compiled: as for :func:`put_fish`.
     """
 
-    def __init__(self, params, controls, which, *, record_every: int, device=None):
+    def __init__(self, params, controls, which, *, record_every: int, device=None, compiled=None):
         self.device = device = device or default_device()
         self.params = list(params)
         self.nworld = len(self.params)
-        self.mjmodels, self.world_of, self.wm, self.hydro = put_fish(self.params, device=device)
+        self.mjmodels, self.world_of, self.wm, self.hydro = put_fish(self.params, device=device, compiled=compiled)
         m0 = self.mjmodels[0]
         self.ids = ids = fishmodel.ids(m0)
         self.every = int(record_every)
@@ -270,6 +328,7 @@ class FishBatch:
         with wp.ScopedDevice(self.device):
             self.wd.ctrl.zero_()
             self.clock.zero_()
+            self.hydro.reset_limiter_count()
             mjw.forward(self.wm, self.wd)  # the state at rest, as swim's first mj_forward
             self._record_sample()
             out[0] = self.rec.numpy()[0]
@@ -339,7 +398,7 @@ def _trajectory(rec: np.ndarray, t: np.ndarray, p) -> tuple[Trajectory, np.ndarr
     traj = Trajectory(
         t=t, position_ned=r[:, 0:3] * flip, euler_ned=eul, velocity_body=vel, joint_angles=r[:, 18:22],
         fin_thrust=r[:, 27].copy(), tail_tip_ned=r[:, 22:25] * flip, frequency=p.gait.frequency, model="mujoco",
-        extra={"ballast": r[:, 25:27], "power_W": power},
+        extra={"ballast": r[:, 25:27], "power_W": power}, **fishmodel.snout_geometry(p),
     )
     return traj, power
 
@@ -370,7 +429,8 @@ def simulate(
     """Swim a batch of fish open loop from rest on MuJoCo Warp (one world per fish).
 
     Arguments as :func:`robofish_mj.batch.simulate` (``nthread``/``native`` have no
-    meaning here), plus:
+    meaning here), plus the two below. Fish that cannot share one MuJoCo Warp model
+    (:func:`partition`) run as consecutive batches.
 
     Args:
         device: Warp device, "cuda", "cuda:N" or "cpu" (default: cuda if present, else cpu).
@@ -381,34 +441,43 @@ def simulate(
         ``model="mujoco-warp"`` and ``wall_time_s`` = the batch's stepping time / nbatch.
 
     Raises:
-        ValueError: bad sizes, gaits or ranges, or fish that cannot share one Warp model.
+        ValueError: bad sizes, gaits or ranges.
         DivergenceError: a fish blew up (errors="raise").
     """
     plist, glist, alist, duration = batch.batch_inputs(params, gaits, amplitude_scales, duration, record_every, errors)
-    dt = plist[0].timestep
-    nstep = int(round(duration / dt))
-    m_of: dict = {}
+    device = device or default_device()
+    compiled = _compile(plist, device)
+    nstep = int(round(duration / plist[0].timestep))
     seq: dict = {}
     which = []
     for p, g, a in zip(plist, glist, alist):
-        if p not in m_of:
-            m_of[p] = fishmodel.load(p)
         key = (p, g, a)
         if key not in seq:
-            seq[key] = (len(seq), batch.open_loop_controls(m_of[p], p, g, nstep, amplitude_scale=a))
+            seq[key] = (len(seq), batch.open_loop_controls(compiled[p][0], p, g, nstep, amplitude_scale=a))
         which.append(seq[key][0])
     controls = np.stack([c for _, c in seq.values()])
-    fb = FishBatch(plist, controls, which, record_every=record_every, device=device)
-    wall0 = time.perf_counter()
-    rec = fb.run(progress)
-    wall = time.perf_counter() - wall0
-    t = np.arange(fb.nsample + 1) * (record_every * dt)
+    which = np.asarray(which)
+    rec = None
+    wall = 0.0
+    limiter = np.full(len(plist), np.nan)
+    for group in partition(plist, compiled=compiled):
+        fb = FishBatch([plist[i] for i in group], controls, which[group], record_every=record_every, device=device,
+                       compiled=compiled)
+        wall0 = time.perf_counter()
+        part = fb.run(progress)
+        wall += time.perf_counter() - wall0
+        if rec is None:
+            rec = np.zeros((part.shape[0], len(plist), part.shape[2]), dtype=part.dtype)
+        rec[:, group] = part
+        limiter[group] = fb.hydro.limiter_active_fraction()
+    t = np.arange(rec.shape[0]) * (record_every * plist[0].timestep)
     runs = []
     for i, (p, g, a) in enumerate(zip(plist, glist, alist)):
         run = batch.FishRun(params=p, gait=g, amplitude_scale=a)
         try:
             _check(rec[:, i], t)
             traj, power = _trajectory(rec[:, i], t, p)
+            traj.extra["limiter_active_fraction"] = float(limiter[i])
             traj.wall_time_s = wall / len(plist)
             run.trajectory, run.power = traj, power
             run.summary = batch._summary(traj, power, p)

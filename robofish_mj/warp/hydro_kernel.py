@@ -38,15 +38,23 @@ import warp as wp
 from mujoco_warp._src import smooth
 from mujoco_warp._src.support import jac_dof, jac_dot_dof
 
-__all__ = ["WarpHydro", "fin_forces", "fin_lift", "lighthill_coefficients", "evaluate_fin_forces", "added_mass_wrench"]
+__all__ = ["NOUT", "NREADOUT", "WarpHydro", "fin_forces", "fin_lift", "lighthill_coefficients", "evaluate_fin_forces", "added_mass_wrench"]
 
 MAX_BUOY = 16  # buoyant geoms per fish, as robofish_mj.native
+NOUT = 11  # fin read-out of one evaluation: the layout of hydro.fin_forces_core's ``out``
+NREADOUT = NOUT + 2  # per world: that, then the limiter counters of hydro.Hydro.last (evaluations, capped ones)
+vec5 = wp.types.vector(length=5, dtype=float)
 
 
 @wp.func
-def fin_lift(U: float, alpha: float, rho: float, span: float, half_chord: float) -> float:
-    """F_J = 2 pi rho L C U^2 sin(alpha) |cos(alpha)| (N), Eq. (3) with D4 (``hydro.fin_normal_force_core``)."""
-    return 2.0 * wp.pi * rho * span * half_chord * U * U * wp.sin(alpha) * wp.abs(wp.cos(alpha))
+def fin_lift(wn: float, wt: float, rho: float, span: float, half_chord: float) -> float:
+    """F_J = 2 pi rho L C U^2 sin(alpha) |cos(alpha)| (N), Eq. (3) with D4 (``hydro.fin_normal_force_core``).
+
+    Evaluated as 2 pi rho L C wn |wt| from the inflow's components wn = U sin(alpha),
+    wt = U cos(alpha): the same value, without the float32 round-off that atan2, sin and
+    cos add (up to ~1e-4 relative near alpha = 90 deg).
+    """
+    return 2.0 * wp.pi * rho * span * half_chord * wn * wp.abs(wt)
 
 
 @wp.func
@@ -72,7 +80,7 @@ def fin_forces(
     dt: float,
     m_eff_centre: float,
     m_eff_te: float,
-) -> Tuple[wp.vec3, wp.vec3, wp.vec4]:
+) -> Tuple[wp.vec3, wp.vec3, vec5]:
     """``hydro.fin_forces_core`` for one fin, world axes.
 
     Args:
@@ -85,7 +93,7 @@ def fin_forces(
 
     Returns:
         (force at the fin centre (lift, N), force at the trailing edge (reactive, N),
-        (thrust along head_x (N), F_J (N), U (m/s), alpha (rad))).
+        (thrust along head_x (N), F_J (N), U (m/s), alpha (rad), the limiter's ratio c dt / m_eff)).
     """
     if fixed_inflow != 0:
         lat = wp.dot(v_centre, n)
@@ -96,19 +104,21 @@ def fin_forces(
     wt = wp.dot(w_rel, tau)
     U = wp.sqrt(wn * wn + wt * wt)
     alpha = wp.atan2(wn, wt)
-    F_J = fin_lift(U, alpha, rho, span, half_chord)
+    F_J = fin_lift(wn, wt, rho, span, half_chord)
     # stability limiter (hydro.fin_forces_core): damping capped at what stops v_n within one step
     c_lift = lift_scale * 2.0 * wp.pi * rho * span * half_chord * wp.abs(wt)
-    F_J = F_J * lift_scale / wp.max(1.0, c_lift * dt / m_eff_centre)
+    ratio_lift = c_lift * dt / m_eff_centre
+    F_J = F_J * lift_scale / wp.max(1.0, ratio_lift)
     f_centre = F_J * n
     m_v = reactive_scale * 0.25 * wp.pi * rho * span * span
     w = wp.dot(v_te, n)
     u_h = wp.dot(v_te, tau)
     c = lighthill_coefficients(w, u_h, m_v)
-    c_n = c[1] / wp.max(1.0, m_v * u_h * dt / m_eff_te)
+    ratio_te = m_v * u_h * dt / m_eff_te
+    c_n = c[1] / wp.max(1.0, ratio_te)
     f_te = c[0] * tau + c_n * n
     thrust = wp.dot(f_centre + f_te, head_x)
-    return f_centre, f_te, wp.vec4(thrust, F_J, U, alpha)
+    return f_centre, f_te, vec5(thrust, F_J, U, alpha, wp.max(ratio_lift, ratio_te))
 
 
 @wp.func
@@ -294,8 +304,11 @@ def _apply_forces(
     for i in range(3):
         readout[worldid, i] = f_c[i]
         readout[worldid, 3 + i] = f_t[i]
-    for i in range(4):
+    for i in range(5):
         readout[worldid, 6 + i] = info[i]
+    readout[worldid, NOUT] += 1.0
+    if info[4] > 1.0:
+        readout[worldid, NOUT + 1] += 1.0
     # one wrench at the fin centre: lift + reactive, plus the reactive force's moment arm
     f_fin = f_c + f_t
     t_fin = wp.cross(pt - pc, f_t)
@@ -334,8 +347,10 @@ class WarpHydro:
         device: Warp device of the batch.
 
     Attributes:
-        readout: (nworld, 10) float32 Warp array, the fin read-out of the latest
-            evaluation per world, layout of ``hydro.fin_forces_core``'s ``out``.
+        readout: (nworld, NREADOUT) float32 Warp array, the layout of ``hydro.Hydro.last``:
+            the fin read-out of the latest evaluation per world (``hydro.fin_forces_core``'s
+            ``out``), then the number of evaluations and of those in which the stability
+            limiter capped a force (zeroed by :meth:`reset_limiter_count`).
     """
 
     def __init__(self, mjmodel, params, *, nworld: int, device=None):
@@ -375,7 +390,7 @@ class WarpHydro:
             self.buoyancy = wp.array(buoy, dtype=float)
             self.fprm = wp.array(fprm, dtype=float)
             self.fixed = wp.array(fixed, dtype=int)
-            self.readout = wp.zeros((nworld, 10), dtype=float)
+            self.readout = wp.zeros((nworld, NREADOUT), dtype=float)
             self.kirchhoff = wp.array(kirchhoff, dtype=int)
             self.m_row = wp.array(m_row, dtype=int)
             self.am_mass = wp.array(np.array([am[p][0] for p in params], dtype=np.float32), dtype=wp.vec3)
@@ -384,6 +399,17 @@ class WarpHydro:
             self._a_t = wp.zeros((nworld, self.nv), dtype=float)
             self._x_c = wp.zeros((nworld, self.nv), dtype=float)
             self._x_t = wp.zeros((nworld, self.nv), dtype=float)
+
+    def reset_limiter_count(self) -> None:
+        """Start counting the limiter's activity afresh (``hydro.Hydro.reset_limiter_count``)."""
+        self.readout.zero_()
+
+    def limiter_active_fraction(self) -> np.ndarray:
+        """Per world, the fraction of evaluations since :meth:`reset_limiter_count` in which the
+        fin-force limiter capped a force (``hydro.Hydro.limiter_active_fraction``; NaN before any), (nworld,)."""
+        r = self.readout.numpy().astype(np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(r[:, NOUT] > 0, r[:, NOUT + 1] / r[:, NOUT], np.nan)
 
     def __call__(self, m, d) -> None:
         """Add the forces to ``d.qfrc_passive`` (MuJoCo Warp's ``callback.passive(m, d)``)."""
@@ -437,7 +463,7 @@ def _eval_fin_forces(
     for k in range(3):
         out[i, k] = f_c[k]
         out[i, 3 + k] = f_t[k]
-    for k in range(4):
+    for k in range(5):
         out[i, 6 + k] = info[k]
 
 
@@ -451,13 +477,14 @@ def evaluate_fin_forces(tau, n, head_x, v_centre, v_te, fixed_inflow, prm, *, de
             reactive_scale, dt (s), m_eff_centre (kg), m_eff_te (kg).
 
     Returns:
-        (k, 10) float64, the layout of ``hydro.fin_forces_core``'s ``out``: [0:3] fin-centre
-        force (N), [3:6] trailing-edge force (N), [6] thrust (N), [7] F_J (N), [8] U (m/s), [9] alpha (rad).
+        (k, NOUT) float64, the layout of ``hydro.fin_forces_core``'s ``out``: [0:3] fin-centre
+        force (N), [3:6] trailing-edge force (N), [6] thrust (N), [7] F_J (N), [8] U (m/s), [9] alpha
+        (rad), [10] the limiter's ratio c dt / m_eff (> 1: a force was capped).
     """
     k = len(prm)
     vecs = np.stack([np.asarray(v, dtype=np.float32) for v in (tau, n, head_x, v_centre, v_te)], axis=1)
     with wp.ScopedDevice(device):
-        out = wp.zeros((k, 10), dtype=float)
+        out = wp.zeros((k, NOUT), dtype=float)
         wp.launch(
             _eval_fin_forces,
             dim=k,
