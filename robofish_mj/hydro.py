@@ -542,6 +542,11 @@ class Hydro:
         self.am_mass, self.am_inertia = added_mass_table(p)
         self.am_on = bool(np.any(self.am_mass) or np.any(self.am_inertia))
         self.am_kirchhoff = np.array([int(model.geom_fluid[g, 0] == 0.0) for g in ids.buoyant_geoms])
+        if self.am_on and np.any(model.dof_simplenum):
+            # MuJoCo stores and factorises "simple" dofs (e.g. a childless free body) as a diagonal
+            # block of M; M + M_A has off-diagonal terms there that M's sparsity cannot hold
+            raise ValueError("added mass needs a model without 'simple' dofs (every robofish model has "
+                             "none); set fluid.added_mass=False for this model")
         self.m_rowadr = np.array(model.M_rowadr, dtype=np.int64)
         self.m_rownnz = np.array(model.M_rownnz, dtype=np.int64)
         self.m_colind = np.array(model.M_colind, dtype=np.int64)

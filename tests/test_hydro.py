@@ -84,15 +84,19 @@ def _random_state(m, d, rng, speed=0.2):
 
 
 def test_callback_generalized_force_equals_virtual_work(fish):
-    """qfrc the callback adds = sum_k F_k . dp_k/dq (central differences of the points)."""
-    m, ids = fish
+    """qfrc the callback adds = sum_k F_k . dp_k/dq (central differences of the points).
+
+    On a fish without added mass: its explicit terms are qfrc too, checked in test_added_mass.py."""
+    _, ids = fish
+    dry = DEFAULT.replace(fluid__added_mass=False)
+    m = model.load(dry)
     d = mujoco.MjData(m)
     rng = np.random.default_rng(3)
     for trial in range(3):
         _random_state(m, d, rng)
         mujoco.mj_forward(m, d)
         base = d.qfrc_passive.copy()
-        with hydro.installed(m, native=False) as h:
+        with hydro.installed(m, dry, native=False) as h:
             mujoco.mj_forward(m, d)
             q_cb = d.qfrc_passive - base
             out = h.last.copy()

@@ -1,0 +1,243 @@
+"""Added mass in the equations of motion: Lamb's coefficients, closed-form pushes, the whole fish.
+
+The fluid's inertia enters MuJoCo's mass matrix inside the passive callback
+(robofish_mj.hydro.added_mass_core; docs/model.md, "Added mass"). These tests check the
+coefficients against closed forms and MuJoCo's own compiler, a lone body pushed from rest
+against F / (m + m_a) for every integrator, and the fish as a whole.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from robofish_mj import hydro, model, swim
+from robofish_mj.params import DEFAULT
+
+RHO = DEFAULT.fluid.density
+
+
+def _prolate(a: float, b: float) -> tuple[float, float, float]:
+    """Lamb's k1 (axial), k2 (transverse), k' (rotation about a transverse axis) of a prolate spheroid."""
+    e = math.sqrt(1.0 - b * b / (a * a))
+    L = math.log((1 + e) / (1 - e))
+    a0 = 2 * (1 - e * e) / e**3 * (0.5 * L - e)
+    b0 = 1 / e**2 - (1 - e * e) / (2 * e**3) * L
+    kr = e**4 * (b0 - a0) / ((2 - e * e) * (2 * e * e - (2 - e * e) * (b0 - a0)))
+    return a0 / (2 - a0), b0 / (2 - b0), kr
+
+
+def test_sphere_added_mass_is_half_the_displaced_mass():
+    mass, inertia = hydro.ellipsoid_added_mass((0.03, 0.03, 0.03), rho=RHO)
+    np.testing.assert_allclose(mass, 0.5 * RHO * 4 / 3 * math.pi * 0.03**3, rtol=1e-9)
+    np.testing.assert_allclose(inertia, 0.0, atol=1e-15)
+
+
+@pytest.mark.parametrize("ratio", [2.0, 5.0, 10.0])
+def test_prolate_spheroid_matches_lambs_closed_form(ratio):
+    a, b = 0.05, 0.05 / ratio
+    mass, inertia = hydro.ellipsoid_added_mass((a, b, b), rho=RHO)
+    k1, k2, kr = _prolate(a, b)
+    V = 4 / 3 * math.pi * a * b * b
+    np.testing.assert_allclose(mass, RHO * V * np.array([k1, k2, k2]), rtol=1e-8)
+    # rotation about a transverse axis: k' times the displaced fluid's moment of inertia
+    np.testing.assert_allclose(inertia[1:], kr * RHO * V * (a * a + b * b) / 5, rtol=1e-8)
+    assert inertia[0] == pytest.approx(0.0, abs=1e-15)  # about the axis of symmetry
+    if ratio == 5.0:  # Lamb's table at L/D = 5
+        assert (k1, k2) == pytest.approx((0.059, 0.894), abs=2e-3)
+
+
+def test_hull_added_mass_equals_mujocos_virtual_mass():
+    """The same Lamb integrals MuJoCo's compiler evaluates for its ellipsoid model's velocity terms."""
+    m = model.load()
+    mass, inertia = hydro.added_mass_table()
+    for i, name in enumerate(("hull_head", "hull_link2", "hull_link3", "hull_link4")):
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+        np.testing.assert_allclose(mass[i], RHO * m.geom_fluid[g, 6:9], rtol=1e-5)
+        np.testing.assert_allclose(inertia[i], RHO * m.geom_fluid[g, 9:12], rtol=1e-5)
+
+
+def test_fin_added_mass_is_eq2():
+    mass, inertia = hydro.plate_added_mass(rho=RHO, span=DEFAULT.fin.span, half_chord=DEFAULT.fin.half_chord)
+    assert mass[1] == pytest.approx(math.pi * RHO * 0.06 * 0.025**2, rel=1e-12)  # 0.118 kg
+    assert mass[0] == mass[2] == 0.0
+    assert inertia[2] == pytest.approx(math.pi * RHO * 0.06 * 0.025**4 / 8, rel=1e-12)
+
+
+def test_added_mass_off_is_all_zero():
+    mass, inertia = hydro.added_mass_table(DEFAULT.replace(fluid__added_mass=False))
+    assert not mass.any() and not inertia.any()
+
+
+# --- a lone body pushed from rest -------------------------------------------------------------
+
+def _lone_body(geom: str, mass: float, inertia, integrator: str):
+    spec = mujoco.MjSpec.from_string(f"""
+    <mujoco><option timestep="0.001" integrator="{integrator}" gravity="0 0 0" density="0"/>
+      <worldbody><body name="b"><freejoint/>
+        <inertial pos="0 0 0" mass="{mass}" diaginertia="{inertia[0]} {inertia[1]} {inertia[2]}"/>
+        {geom}
+        <body name="tag"><joint type="hinge"/><inertial pos="0 0 0" mass="1e-7" diaginertia="1e-12 1e-12 1e-12"/></body>
+        </body></worldbody></mujoco>""")
+    return spec.compile()
+
+
+class _PythonAddedMass:
+    """The callback's added-mass step (hydro.added_mass_core + add_lower_csr + mj_factorM) on one body."""
+
+    def __init__(self, m, mass, inertia, kirchhoff=True):
+        self.mass, self.inertia, self.kirchhoff = np.asarray(mass, float), np.asarray(inertia, float), kirchhoff
+        self.jac = np.zeros((4, 3, m.nv))
+        self.rowadr, self.rownnz, self.colind = m.M_rowadr.copy(), m.M_rownnz.copy(), m.M_colind.copy()
+        assert not m.dof_simplenum.any()  # the sparsity of M must hold M + M_A's off-diagonal terms
+
+    def __call__(self, m, d):
+        point = d.xpos[1].copy()
+        mujoco.mj_jac(m, d, self.jac[0], self.jac[1], point, 1)
+        mujoco.mj_jacDot(m, d, self.jac[2], self.jac[3], point, 1)
+        A, f = np.zeros((m.nv, m.nv)), np.zeros(m.nv)
+        hydro.added_mass_core(*self.jac, d.xmat[1], self.mass, self.inertia, d.qvel, self.kirchhoff, A, f)
+        hydro.add_lower_csr(d.M, A, self.rowadr, self.rownnz, self.colind)
+        mujoco.mj_factorM(m, d)
+        d.qfrc_passive[:] += f
+
+
+def _push(m, cb, wrench_body, duration=0.05):
+    """Constant body-frame wrench from rest; returns the mean body-frame (linear, angular) acceleration.
+
+    The body carries a massless jointed tag: a childless free body's dofs are "simple" to MuJoCo
+    (M stored diagonal), which the fish's head, with its tail, never is."""
+    d = mujoco.MjData(m)
+    d.qpos[3:7] = [math.cos(0.35), 0.3 * math.sin(0.35), -0.5 * math.sin(0.35), 0.81 * math.sin(0.35)]  # tilted
+    mujoco.mj_normalizeQuat(m, d.qpos)
+    mujoco.mj_forward(m, d)
+    R = d.xmat[1].reshape(3, 3)
+    mujoco.set_mjcb_passive(cb)
+    try:
+        n = int(round(duration / m.opt.timestep))
+        for _ in range(n):
+            Rn = d.xmat[1].reshape(3, 3)
+            d.xfrc_applied[1, :3] = Rn @ wrench_body[:3]
+            d.xfrc_applied[1, 3:] = Rn @ wrench_body[3:]
+            mujoco.mj_step(m, d)
+    finally:
+        mujoco.set_mjcb_passive(None)
+    return R.T @ d.qvel[:3] / duration, d.qvel[3:6] / duration  # free joint: world linear, local angular
+
+
+@pytest.mark.parametrize("integrator", ["implicitfast", "implicit", "Euler", "RK4"])
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_lone_hull_ellipsoid_accelerates_at_F_over_m_plus_ma(integrator, axis):
+    semi = (0.02, 0.009, 0.0199)  # link 3's hull ellipsoid (m)
+    m_dry = RHO * 4 / 3 * math.pi * np.prod(semi)
+    i_dry = m_dry / 5 * np.array([semi[1] ** 2 + semi[2] ** 2, semi[0] ** 2 + semi[2] ** 2, semi[0] ** 2 + semi[1] ** 2])
+    ma, ia = hydro.ellipsoid_added_mass(semi, rho=RHO)
+    m = _lone_body(f'<geom type="ellipsoid" size="{semi[0]} {semi[1]} {semi[2]}" mass="0"/>', m_dry, i_dry, integrator)
+    cb = _PythonAddedMass(m, ma, ia)
+    w = np.zeros(6)
+    w[axis] = 1e-3  # N
+    lin, _ = _push(m, cb, w)
+    assert lin[axis] == pytest.approx(1e-3 / (m_dry + ma[axis]), rel=0.03)
+    w = np.zeros(6)
+    w[3 + axis] = 1e-7  # N m
+    _, ang = _push(m, cb, w)
+    assert ang[axis] == pytest.approx(1e-7 / (i_dry[axis] + ia[axis]), rel=0.03)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_fin_plate_accelerates_at_F_over_m_plus_ma(axis):
+    """Normal to the plate (y) the fin carries Eq. (2)'s m_a (40x its own 3 g); along chord and span, nothing."""
+    p = DEFAULT
+    d = model.derive(p)
+    m_dry, i_dry = d.masses[4], np.array(d.inertias[4])
+    ma, ia = hydro.plate_added_mass(rho=RHO, span=p.fin.span, half_chord=p.fin.half_chord)
+    size = (p.geometry.link_lengths[4] / 2, p.geometry.fin_thickness / 2, p.fin.span / 2)
+    m = _lone_body(f'<geom type="box" size="{size[0]} {size[1]} {size[2]}" mass="0"/>', m_dry, i_dry, "implicitfast")
+    cb = _PythonAddedMass(m, ma, ia)
+    w = np.zeros(6)
+    w[axis] = 1e-3
+    lin, _ = _push(m, cb, w)
+    assert lin[axis] == pytest.approx(1e-3 / (m_dry + ma[axis]), rel=0.03)
+    w = np.zeros(6)
+    w[3 + axis] = 1e-7
+    _, ang = _push(m, cb, w, duration=0.02)
+    assert ang[axis] == pytest.approx(1e-7 / (i_dry[axis] + ia[axis]), rel=0.03)
+    if axis == 1:
+        assert ma[1] / m_dry > 30
+
+
+# --- the whole fish ----------------------------------------------------------------------------
+
+def _effective_mass_ratio(native: bool, axis: int, params=DEFAULT) -> float:
+    """The straight fish at rest, rigid (joints and ballasts locked), pushed on every body with m_b a0
+    along a world axis: the field that would accelerate the dry fish uniformly at a0. Effective mass over
+    dry mass = a0 / (its centre of mass's acceleration), from the root block of M + M_A."""
+    m = model.load(params)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    a0 = 0.5  # m/s^2
+    for b in range(1, m.nbody):
+        d.xfrc_applied[b, axis] = m.body_mass[b] * a0
+    with hydro.installed(m, params, native=native) as h:
+        mujoco.mj_forward(m, d)
+        h.check()
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)  # M + M_A as the callback left it
+        f = M @ d.qacc  # every generalised force of this instant (buoyancy balances weight)
+        jac = np.zeros((3, m.nv))
+        mujoco.mj_jacSubtreeCom(m, d, jac, 1)
+    a_root = np.linalg.solve(M[:6, :6], f[:6])  # rigid fish: the free joint's six dofs only
+    return a0 / (jac[:, :6] @ a_root)[axis]
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_whole_fish_effective_mass(native):
+    """Laterally the water more than doubles the fish's inertia (hull 76 g and fin 118 g against 87 g dry);
+    axially it adds only the hull's 34 g."""
+    if native:
+        pytest.importorskip("numba")
+    assert _effective_mass_ratio(native, 1) >= 2.0
+    assert 1.0 <= _effective_mass_ratio(native, 0) <= 1.6
+    assert _effective_mass_ratio(native, 1, DEFAULT.replace(fluid__added_mass=False)) == pytest.approx(1.0, rel=1e-9)
+
+
+def test_without_added_mass_the_fish_is_its_dry_mass():
+    m = model.load(DEFAULT.replace(fluid__added_mass=False))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    for b in range(1, m.nbody):
+        d.xfrc_applied[b, 1] = m.body_mass[b] * 0.5
+    with hydro.installed(m, DEFAULT.replace(fluid__added_mass=False)):
+        mujoco.mj_forward(m, d)
+    jac = np.zeros((3, m.nv))
+    mujoco.mj_jacSubtreeCom(m, d, jac, 1)
+    assert (jac @ d.qacc)[1] == pytest.approx(0.5, rel=1e-9)
+
+
+def test_native_equals_python_with_added_mass():
+    pytest.importorskip("numba")
+    m = model.load()
+    out = {}
+    for native in (False, True):
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        rng = np.random.default_rng(11)
+        d.qpos[8:12] = rng.uniform(-0.5, 0.5, 4)
+        d.qvel[:] = rng.normal(0, 0.5, m.nv)
+        with hydro.installed(m, native=native) as h:
+            mujoco.mj_forward(m, d)
+            h.check()
+        out[native] = (d.qacc.copy(), d.qfrc_passive.copy(), d.M.copy())
+    for a, b in zip(out[False], out[True]):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
+
+
+def test_added_mass_adds_no_weight_hover_unchanged():
+    """Tail still, 10 s: depth drift < 1 mm and attitude < 0.1 deg, as without added mass."""
+    traj = swim.simulate(gait="none", duration=10.0, record_every=10)
+    assert np.max(np.abs(traj.position_ned[:, 2] - traj.position_ned[0, 2])) < 1e-3
+    assert np.max(np.abs(np.degrees(traj.euler_ned[:, :2]))) < 0.1
+    assert traj.summary()["limiter_active_fraction"] == 0.0
