@@ -49,8 +49,7 @@ def test_ids_registered_with_time_limits():
 
 @pytest.mark.parametrize("env_id", list(rgym.IDS))
 def test_check_env_with_render(env_id):
-    env = make(env_id, render_mode="rgb_array")
-    try:
+    with make(env_id, render_mode="rgb_array") as env:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # anything Gymnasium's checker says fails the test, but
             warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value is")  # (Swimmer too)
@@ -59,13 +58,10 @@ def test_check_env_with_render(env_id):
         frame = env.render()
         assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
         assert env.metadata["render_fps"] == round(1 / tasks.CONTROL_TIMESTEP) == 100
-    finally:
-        env.close()
 
 
 def test_depth_render():
-    env = make("robofish/Dive-v0", render_mode="depth_array")
-    try:
+    with make("robofish/Dive-v0", render_mode="depth_array") as env:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value is")
             check_env(env.unwrapped)
@@ -73,14 +69,11 @@ def test_depth_render():
         depth = env.render()
         assert depth.shape == (48, 64) and np.issubdtype(depth.dtype, np.floating)
         assert np.all(depth > 0) and np.ptp(depth) > 0  # metres from the camera: the fish nearer than the haze
-    finally:
-        env.close()
 
 
 @pytest.mark.parametrize("env_id", ["robofish/Heading-v0", "robofish/Track-v0"])
 def test_observation_elements_are_the_named_read_outs(env_id):
-    env = make(env_id)
-    try:
+    with make(env_id) as env:
         u = env.unwrapped
         obs, _ = env.reset(seed=3)
         obs, *_ = env.step(env.action_space.sample())
@@ -99,13 +92,10 @@ def test_observation_elements_are_the_named_read_outs(env_id):
             ref = u.dm_env.task.path.position(ph.time())
             np.testing.assert_array_equal(obs[[names.index(f"reference.{k}") for k in ("north_m", "east_m", "depth_m")]],
                                           ref)
-    finally:
-        env.close()
 
 
 def test_actions_are_normalised():
-    env = make("robofish/Dive-v0")
-    try:
+    with make("robofish/Dive-v0") as env:
         u = env.unwrapped
         assert env.action_space == gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         np.testing.assert_array_equal(u.to_command(-np.ones(4)), tasks.COMMAND_MINIMUM)
@@ -121,14 +111,11 @@ def test_actions_are_normalised():
             env.step(np.zeros(3))
         with pytest.raises(ValueError, match="finite"):
             env.step(np.array([0.0, np.nan, 0.0, 0.0]))
-    finally:
-        env.close()
 
 
 @pytest.mark.parametrize("env_id", ["robofish/Swim-v0", "robofish/Track-v0"])
 def test_seeding(env_id):
-    env = make(env_id)
-    try:
+    with make(env_id) as env:
         u = env.unwrapped
         t = np.linspace(0.0, 20.0, 9)
 
@@ -148,13 +135,10 @@ def test_seeding(env_id):
         assert not np.array_equal(o1, o3) and not np.array_equal(p1, p3)
         o4, p4 = env.reset()[0], None  # no seed: the stream goes on, a new start
         assert not np.array_equal(o4, o3)
-    finally:
-        env.close()
 
 
 def test_time_limit_truncates_and_divergence_terminates():
-    env = make("robofish/Swim-v0", max_episode_steps=5)
-    try:
+    with make("robofish/Swim-v0", max_episode_steps=5) as env:
         env.reset(seed=0)
         flags = [env.step(np.zeros(4, np.float32))[2:4] for _ in range(5)]
         assert flags == [(False, False)] * 4 + [(False, True)]
@@ -167,8 +151,6 @@ def test_time_limit_truncates_and_divergence_terminates():
         assert np.all(np.isfinite(obs))
         obs, _ = env.reset(seed=0)  # usable again after a reset
         assert np.all(np.isfinite(env.step(np.zeros(4, np.float32))[0]))
-    finally:
-        env.close()
 
 
 def test_close_releases_callback_and_is_idempotent():
@@ -199,13 +181,10 @@ def test_bad_options():
 
 
 def test_fixed_target_through_task_kwargs():
-    env = make("robofish/Swim-v0", task_kwargs={"speed": 0.3})
-    try:
+    with make("robofish/Swim-v0", task_kwargs={"speed": 0.3}) as env:
         for seed in (0, 1):
             obs, _ = env.reset(seed=seed)
             assert obs[env.unwrapped.observation_names.index("target_speed.mps")] == 0.3
-    finally:
-        env.close()
 
 
 @pytest.mark.parametrize("env_id", ["robofish/Heading-v0", "robofish/Track-v0"])
