@@ -8,8 +8,9 @@ from every camera, with and without the path/trail overlays, and prints the
 median and best wall-clock ms per frame (update_scene + overlays + render +
 readPixels) and the CPU ms per frame of the whole process (llvmpipe's threads
 included). Best-of-repeats is the number to compare with the target
-(<= 10 ms/frame on a 2-core CPU with EGL/llvmpipe): it is the least disturbed
-by other processes. Also prints what the optional scene features cost.
+(<= 12 ms/frame on a 2-core CPU with EGL/llvmpipe, the carp skin drawn): it is
+the least disturbed by other processes. Also prints what the optional scene
+features cost, the skinless model (hull ellipsoids) and ``show_hydro``.
 """
 
 from __future__ import annotations
@@ -29,12 +30,12 @@ from robofish_mj import model as fishmodel
 from robofish_mj.swim import tail_controls
 from robofish_mj.params import DEFAULT
 
-TARGET_MS = 10.0
+TARGET_MS = 12.0
 
 
-def _states(nframe: int):
+def _states(nframe: int, *, skin: bool = True):
     """MjData snapshots (qpos) of a short forward swim, one per frame (no hydro: kinematics only)."""
-    m = fishmodel.load(DEFAULT)
+    m = fishmodel.load(DEFAULT, skin=skin)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     ids = fishmodel.ids(m)
@@ -114,6 +115,11 @@ def main(argv=None) -> int:
                 ):
                     med, best, cpu = time_frames(fr, m, d, qs, repeats=max(3, args.repeats // 2), overlay=False, flags=flags)
                     print(f"{name:38s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
+    for label, skin, show in (("tracking, no skin (ellipsoids)", False, False), ("tracking, show_hydro", True, True)):
+        m2, d2, qs2 = _states(args.frames, skin=skin)
+        with render.FrameRenderer(m2, width=args.width, height=args.height, camera="tracking", show_hydro=show) as fr:
+            med, best, cpu = time_frames(fr, m2, d2, qs2, repeats=args.repeats, overlay=False)
+        print(f"{label:38s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
     ncpu = os.cpu_count() or 1
     print(f"tracking CPU ms/frame / {ncpu} cores = {cpu_default / ncpu:.2f} ms: the wall time on an idle machine "
           "if llvmpipe's threads split the work evenly (a lower bound)")

@@ -124,8 +124,9 @@ __all__ = [
 # Cameras of scene.xml: tracking follows the fish's COM from its port side and above;
 # overview is fixed on the world; top follows from straight above (best for paths);
 # chase follows from behind, to port and above (shows the tail beat); path follows from farther
-# back and higher, framing the fish with the path around it (P1, P2).
-CAMERAS = ("tracking", "overview", "top", "chase", "path")
+# back and higher, framing the fish with the path around it (P1, P2); portrait follows close up,
+# three-quarter front view (stills).
+CAMERAS = ("tracking", "overview", "top", "chase", "path", "portrait")
 VIDEO_SUFFIXES = (".mp4",)
 IMAGE_SUFFIXES = (".png",)
 MAX_PIXELS = 4096  # per side; MuJoCo's offscreen buffer is grown to fit

@@ -34,8 +34,8 @@ __all__ = ["CarpOutline", "CARP", "HYDRO_GROUP", "SKIN_GROUP", "add", "body_sect
 
 SKIN_GROUP = 2  # visible by default (menagerie's "visual" group)
 HYDRO_GROUP = 3  # the physics geometry: hidden by default, shown on request
-_RING = 40  # vertices around a cross-section
-_STATION_M = 0.002  # spacing of cross-sections along the body (m)
+_RING = 28  # vertices around a cross-section (40 cost ~15 % more CPU a frame on llvmpipe, unseen at 640x480)
+_STATION_M = 0.003  # spacing of cross-sections along the body (m)
 _CAP_RINGS = 6  # rings of each joint cap
 _TEXTURE_PX = (256, 128)  # skin texture, along the body x around it (pixels)
 
@@ -421,9 +421,11 @@ def _paired_fins(lay: _Layout, outline: CarpOutline) -> list:
             qdir -= sdir * (qdir @ sdir)
             qdir /= np.linalg.norm(qdir)
             ndir = np.cross(sdir, qdir)
-            s = np.linspace(0.0, chord_len, 10)
-            half = 0.32 * chord_len * np.sin(np.pi * np.clip(s / chord_len, 0.0, 1.0) ** 0.7 * 0.92 + 0.08)
-            rows = np.column_stack([s, -0.6 * half, half])
+            s = np.linspace(0.0, chord_len, 12)
+            t = s / chord_len
+            # a fan: narrow at the root, widest two thirds out, rounded tip
+            half = 0.42 * chord_len * (0.12 + t**0.7) * np.sqrt(np.clip(1.0 - t**3, 0.0, 1.0)) + 1e-4
+            rows = np.column_stack([s, -0.45 * half, half])
             verts, faces = _slab(rows, outline.fin_thickness, np.column_stack([sdir, qdir, ndir]), [x, root_y, root_z])
             out.append((verts, faces, x))
     return out
@@ -503,7 +505,7 @@ def add(spec, params: FishParams | None = None, *, bodies, hidden, outline: Carp
     sand = spec.texture("sand")  # scene.xml's floor
     if sand is not None:
         _set_texture(sand, sand_texture())
-    skin = spec.add_material(name="carp_skin", specular=0.45, shininess=0.6)
+    skin = spec.add_material(name="carp_skin", specular=0.5, shininess=0.6, emission=0.15)
     skin.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "carp_skin"
     spec.add_material(name="carp_fin", rgba=[0.80, 0.42, 0.20, 0.7], specular=0.3, shininess=0.4)
     spec.add_material(name="carp_eye", rgba=[0.78, 0.62, 0.25, 1.0], specular=0.8, shininess=0.9)

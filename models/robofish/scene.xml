@@ -14,7 +14,7 @@
   <visual>
     <headlight diffuse="0.45 0.5 0.55" ambient="0.25 0.3 0.33" specular="0 0 0"/>
     <rgba haze="0.14 0.38 0.48 1" fog="0.11 0.33 0.43 1"/>
-    <map fogstart="0.6" fogend="9" znear="0.005" zfar="30" haze="0.6"/>
+    <map fogstart="1" fogend="10" znear="0.005" zfar="30" haze="0.6"/>
     <quality shadowsize="0" offsamples="0"/>
     <global azimuth="120" elevation="-20" offwidth="640" offheight="480"/>
   </visual>
@@ -37,8 +37,10 @@
     <camera name="top" mode="trackcom" pos="0 0 1.2" xyaxes="1 0 0 0 1 0" fovy="60"/>
     <!-- follows the fish's COM from behind-port-above (0.4 m back, 0.4 m to port, 0.35 m up) -->
     <camera name="chase" mode="trackcom" pos="-0.4 0.4 0.35" xyaxes="-1 -1 0 0.35 -0.35 0.8" fovy="45"/>
-    <!-- for path tracking (P1, P2): follows the fish's COM from 1.3 m back-port and 1.2 m up, so the
-         fish (about 60 px long at 640x480) and a few metres of path and trail around it are in view -->
-    <camera name="path" mode="trackcom" pos="-0.9 0.95 1.2" xyaxes="-0.726 -0.688 0 0.465 -0.491 0.737" fovy="50"/>
+    <!-- for path tracking (P1, P2): follows the fish's COM from 0.95 m back-port and 0.85 m up, so the
+         fish (about 80 px long at 640x480) and a few metres of path and trail around it are in view -->
+    <!-- close three-quarter view of the fish from front-starboard (0.39 m away): stills, talk slides -->
+    <camera name="portrait" mode="trackcom" pos="0.10 -0.34 0.10" xyaxes="0.91 0.415 0 -0.112 0.246 0.963" fovy="45"/>
+    <camera name="path" mode="trackcom" pos="-0.64 0.675 0.85" xyaxes="-0.726 -0.688 0 0.465 -0.491 0.737" fovy="50"/>
   </worldbody>
 </mujoco>

@@ -28,7 +28,8 @@ from . import _common
 DEFAULT_CAMERA = "tracking"
 CAMERA_HELP = (
     "camera of scene.xml: tracking (follows the fish, side view), overview (fixed), "
-    "top (follows, from above), chase (follows, from behind and above)"
+    "top (follows, from above), chase (follows, from behind and above), path (follows from farther, "
+    "with the path around the fish), portrait (follows close up, three-quarter front view)"
 )
 
 
@@ -41,11 +42,13 @@ class Task:
         duration: default simulated time (s).
         run: ``run(out_path, *, duration, width, height, camera, overwrite, progress, show_hydro) -> dict``;
             writes the file and returns at least {"path", "frames", "duration_s", "fps"}.
+        camera: the camera used when ``--camera`` is not given.
     """
 
     help: str
     duration: float
     run: Callable[..., dict]
+    camera: str = DEFAULT_CAMERA
 
 
 def _open_loop(gait: str) -> Callable[..., dict]:
@@ -76,8 +79,8 @@ TASKS: dict[str, Task] = {
     "ccw": Task("open loop, turning (paper's CCW, yaw rate > 0 in NED)", 10.0, _open_loop("ccw")),
     "cw": Task("open loop, turning clockwise", 10.0, _open_loop("cw")),
     "paper": Task("open loop, the 80 s schedule of Fig. 11 (forward, ccw, cw)", 80.0, _open_loop("paper")),
-    "track_p1": Task("closed loop, tracking P1 (Table 3)", 60.0, _closed_loop("p1")),
-    "track_p2": Task("closed loop, tracking P2 (Table 3)", 64.0, _closed_loop("p2")),
+    "track_p1": Task("closed loop, tracking P1 (Table 3)", 60.0, _closed_loop("p1"), camera="path"),
+    "track_p2": Task("closed loop, tracking P2 (Table 3)", 64.0, _closed_loop("p2"), camera="path"),
 }
 
 
@@ -113,7 +116,8 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--width", type=_size("width"), default=640, help="pixels (default 640)")
     parser.add_argument("--height", type=_size("height"), default=480, help="pixels (default 480)")
-    parser.add_argument("--camera", metavar="NAME", default=DEFAULT_CAMERA, help=f"{CAMERA_HELP} (default tracking)")
+    parser.add_argument("--camera", metavar="NAME", default=None,
+                        help=f"{CAMERA_HELP} (default tracking; path for track_p1, track_p2)")
     parser.add_argument("--force", action="store_true", help="replace FILE if it exists")
     parser.add_argument("--show-hydro", action="store_true",
                         help="also draw the physics geometry (hull ellipsoids, fin plate) inside a see-through skin")
@@ -135,6 +139,7 @@ def _user_errors(fn: Callable[[], dict]) -> dict:
 def run(args) -> int:
     task = TASKS[args.task]
     duration = task.duration if args.duration is None else args.duration
+    camera = task.camera if args.camera is None else args.camera
     progress = _common.Progress(duration, f"render {args.task}")
     wall0 = time.perf_counter()
     try:
@@ -144,7 +149,7 @@ def run(args) -> int:
                 duration=duration,
                 width=args.width,
                 height=args.height,
-                camera=args.camera,
+                camera=camera,
                 overwrite=args.force,
                 progress=progress.update,
                 show_hydro=args.show_hydro,
@@ -160,7 +165,7 @@ def run(args) -> int:
         "fps": result["fps"],
         "width": args.width,
         "height": args.height,
-        "camera": args.camera,
+        "camera": camera,
         "show_hydro": args.show_hydro,
         "final_position_ned": result.get("final_position_ned"),
         "wall_time_s": time.perf_counter() - wall0,
@@ -170,7 +175,7 @@ def run(args) -> int:
     else:
         print(
             f"wrote {result['path']}: {result['frames']} frame(s), {duration:g} s at {result['fps']:g} fps, "
-            f"{args.width}x{args.height}, camera {args.camera} ({result['wall_time_s']:.1f} s)"
+            f"{args.width}x{args.height}, camera {camera} ({result['wall_time_s']:.1f} s)"
         )
     return 0
 
