@@ -58,9 +58,9 @@ def test_rest_keyframe(m):
 
 
 def test_mjcf_numbers_match_default_params():
-    """robofish.xml as written equals load(DEFAULT): the MJCF documents the defaults."""
+    """robofish.xml as written equals load(DEFAULT): the MJCF documents the defaults (the skin is generated)."""
     raw = mujoco.MjModel.from_xml_path(str(model.xml_path(False)))
-    built = model.load(DEFAULT, scene=False)
+    built = model.load(DEFAULT, scene=False, skin=False)
     for field in ("body_mass", "body_inertia", "body_ipos", "body_pos", "geom_size", "geom_pos", "site_pos",
                   "jnt_stiffness", "dof_damping", "jnt_range", "actuator_gainprm", "actuator_biasprm",
                   "actuator_ctrlrange", "geom_fluid"):
