@@ -7,8 +7,9 @@ issue 3 expects the MuJoCo path to be >= 5x faster) and the surge speeds. Same p
 both sides; the MuJoCo run is ``swim.simulate(record_every=10)`` (native numba
 callback when numba is installed; a 1 s warm-up run first, so JIT compilation is not
 timed); the analytic run is set up as ``robofish compare`` sets it up (recoil, the
-ellipsoid hull law, no M_A, no C_A, the measured tow drag), and once more as the
-paper's own model (fixed-base tail, Fossen D(nu), M_A). One process, one core.
+ellipsoid hull law, the per-link added mass MuJoCo's mass matrix carries, the
+measured tow drag), and once more as the paper's own model (fixed-base tail,
+Fossen D(nu), Eq. 15's spheroid M_A). One process, one core.
 Never imported by the tests.
 """
 
@@ -31,7 +32,7 @@ def main() -> None:
 
     swim.simulate(gait=args.gait, duration=1.0, record_every=10)  # warm-up: numba JIT, caches
     rows = [("mujoco", swim.simulate(gait=args.gait, duration=args.duration, record_every=10))]
-    cmp_kw = dict(recoil=True, hull_model="ellipsoid", hull_added_mass=False, added_mass_coriolis=False,
+    cmp_kw = dict(recoil=True, hull_model="ellipsoid", hull_added_mass="links", added_mass_coriolis=False,
                   tow_drag=analytic.MUJOCO_TOW_DRAG)
     methods = ("BDF", "LSODA") if args.lsoda else ("BDF",)
     for method in methods:

@@ -302,8 +302,9 @@ def test_coupled_mass_matrix_reduces_to_chain_and_fossen():
     assert np.abs(M[[1, 5]][:, 6:]).max() > 1e-4
 
 
-@pytest.mark.parametrize("hull_added_mass", [False, True])
+@pytest.mark.parametrize("hull_added_mass", [False, True, "links"])
 def test_unforced_undamped_coupled_system_conserves_energy_and_momentum(hull_added_mass):
+    # "links": the fluid's kinetic energy and impulse (Kirchhoff) join the body's; both stay constant
     fish = AnalyticFish(FishParams(), recoil=True, hull_added_mass=hull_added_mass, added_mass_coriolis=True, forces=False)
     y0 = np.zeros(20)
     y0[0:4] = [0.3, -0.2, 0.4, 0.5]
@@ -320,6 +321,46 @@ def test_unforced_undamped_coupled_system_conserves_energy_and_momentum(hull_add
         P.append(rzyx(y[11], y[12], y[13]) @ (M @ np.concatenate([y[14:20], y[4:8]]))[:3])
     P = np.array(P)
     assert np.max(np.abs(P - P[0])) < 1e-7 * np.abs(P[0]).max()
+
+
+def test_link_added_mass_straight_pose_is_the_table():
+    """Straight fish: A is the sum of hydro.added_mass_table's diagonals, moved to CO (parallel axes)."""
+    from robofish_mj.hydro import added_mass_table
+
+    p = FishParams()
+    fish = AnalyticFish(p, recoil=True, hull_model="ellipsoid", hull_added_mass="links")
+    links = fish.tail_links(np.zeros(4), np.zeros(4), np.zeros(6))
+    A, f = fish.link_added_mass(links, np.zeros(6))
+    mass, inertia = added_mass_table(p)
+    x = np.concatenate([[fish._x_head], links["x"]])  # link centres ahead of CO (m)
+    np.testing.assert_allclose(np.diag(A)[:3], mass.sum(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(A[3, 3], inertia[:, 0].sum(), rtol=1e-12)
+    np.testing.assert_allclose(A[4, 4], inertia[:, 1].sum() + mass[:, 2] @ x**2, rtol=1e-12)
+    np.testing.assert_allclose(A[5, 5], inertia[:, 2].sum() + mass[:, 1] @ x**2, rtol=1e-12)
+    np.testing.assert_allclose(A[1, 5], mass[:, 1] @ x, rtol=1e-12)
+    np.testing.assert_allclose(A, A.T, atol=1e-18)
+    assert not f.any()  # at rest: no velocity terms
+    # the fin (last row of the table) turns with the last tail angle: all its normal mass on theta_5
+    assert A[9, 9] == pytest.approx(mass[4, 1] * (0.5 * p.geometry.link_lengths[4]) ** 2 + inertia[4, 2], rel=1e-12)
+
+
+def test_link_added_mass_counts_each_force_once():
+    p = FishParams()
+    lighthill = AnalyticFish(p, recoil=True, hull_model="ellipsoid", hull_added_mass="links")
+    paper = AnalyticFish(p, recoil=True, hull_model="ellipsoid", hull_added_mass="links", fin_model="paper")
+    assert lighthill._am_mass[4, 1] == pytest.approx(paper.m_a)  # the fin plate's Eq. (2) m_a, as in MuJoCo
+    assert paper._am_mass[4, 1] == 0.0  # Eq. (2)'s F_V carries it there
+    # no body-level M_A beside the per-link one, and C_A only per link
+    np.testing.assert_array_equal(lighthill.m_total, lighthill.body.m_rb)
+    np.testing.assert_array_equal(lighthill.m_coriolis, lighthill.body.m_rb)
+    # the ellipsoid law gives the hull links' velocity products; the fin's come from here
+    assert lighthill._am_kirchhoff.ravel().tolist() == [0, 0, 0, 0, 1]
+    off = AnalyticFish(p.replace(fluid__added_mass=False), recoil=True, hull_added_mass="links")
+    assert not off._am_mass.any() and not off._am_inertia.any()
+    with pytest.raises(ValueError, match="recoil=True"):
+        AnalyticFish(p, hull_added_mass="links")
+    with pytest.raises(ValueError, match="hull_added_mass"):
+        AnalyticFish(p, recoil=True, hull_added_mass="lamb")
 
 
 def test_ellipsoid_law_is_dissipative_and_quadratic():

@@ -5,13 +5,15 @@ fixed head (theta_1 = 0, D1); caudal-fin forces from robofish_mj.hydro's pure
 laws (Eqs. 2-5, or Lighthill + lift as in MuJoCo); Fossen's 6-DoF body
 (Eqs. 12-21, MSS conventions). Options for the comparison with MuJoCo
 (``robofish compare`` turns them on): ``recoil`` (body u, v, r and the tail as
-one Lagrangian system) and ``hull_model="ellipsoid"`` (MuJoCo's ellipsoid fluid
-law on the head and each tail link). Entry point: :func:`simulate`.
+one Lagrangian system), ``hull_model="ellipsoid"`` (MuJoCo's ellipsoid fluid
+law on the head and each tail link) and ``hull_added_mass="links"`` (the added
+mass of each hull link and the fin, as MuJoCo's mass matrix carries it).
+Entry point: :func:`simulate`.
 """
 
 from .body import MUJOCO_TOW_DRAG, BodyHydro, RigidBody
 from .chain import TailChain, link_inertials, tail_chain_accelerations
-from .dynamics import FIN_MODELS, HULL_MODELS, AnalyticFish
+from .dynamics import ADDED_MASS_MODELS, FIN_MODELS, HULL_MODELS, AnalyticFish
 from .ellipsoid import EllipsoidGeom, ellipsoid_fluid_force, ellipsoid_tow_drag, hull_ellipsoids
 from .fossen import ballast_torques, gvect, lamb_k_factors, m2c, rzyx, smtrx, spheroid_added_mass, tzyx
 from .integrate import METHODS, simulate
@@ -32,6 +34,7 @@ __all__ = [
     "lamb_k_factors",
     "spheroid_added_mass",
     "ballast_torques",
+    "ADDED_MASS_MODELS",
     "FIN_MODELS",
     "HULL_MODELS",
     "EllipsoidGeom",

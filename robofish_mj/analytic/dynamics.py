@@ -24,8 +24,10 @@ Options beyond the paper (``robofish compare`` turns them on):
 * ``hull_model="ellipsoid"``: MuJoCo's ellipsoid fluid law (.ellipsoid) on the
   head and on each tail link at the link's own velocity, in place of D(nu):
   the sweeping tail links get their drag, and both models share one hull law.
-* ``hull_added_mass=False``: no M_A, as in MuJoCo (whose fluid model has only
-  the added-mass velocity terms).
+* ``hull_added_mass``: the hull's added mass. ``"spheroid"`` (True): the paper's
+  Eq. (15) M_A of one prolate spheroid on the rigid body. ``"links"`` (recoil
+  only): Eq. (15)'s diagonal M_A per link, as MuJoCo's mass matrix carries it
+  (:meth:`AnalyticFish.link_added_mass`). ``"none"`` (False): no M_A.
 
 Fin force laws (``fin_model``), both built on robofish_mj.hydro's pure laws:
 
@@ -58,17 +60,18 @@ import math
 import numpy as np
 
 from .. import gait as gaitlib
-from ..hydro import fin_added_mass, fin_inflow, fin_normal_force, lighthill_reactive_force
+from ..hydro import added_mass_table, fin_added_mass, fin_inflow, fin_normal_force, lighthill_reactive_force
 from ..params import FishParams
 from .body import BodyHydro, RigidBody
 from .chain import _S, TailChain, link_inertials
 from .ellipsoid import ellipsoid_fluid_force, ellipsoid_tow_drag, hull_ellipsoids
 from .fossen import ballast_torques, coriolis_vector, gvect, rzyx, tzyx
 
-__all__ = ["AnalyticFish", "FIN_MODELS", "HULL_MODELS", "STATE_SIZE"]
+__all__ = ["AnalyticFish", "ADDED_MASS_MODELS", "FIN_MODELS", "HULL_MODELS", "STATE_SIZE"]
 
 FIN_MODELS = ("lighthill", "paper")
 HULL_MODELS = ("fossen", "ellipsoid")
+ADDED_MASS_MODELS = ("none", "spheroid", "links")
 STATE_SIZE = 20
 _I2 = np.eye(2)
 _P_FIXED = np.diag([0.0, 1.0])
@@ -103,9 +106,19 @@ class AnalyticFish:
             (robofish_mj.analytic.ellipsoid, the hull's ``fluidcoef``) on each hull
             ellipsoid (head, links 2-4) at its own velocity, replacing D(nu): drag,
             angular drag, Magnus lift and the added-mass velocity terms, as in MuJoCo.
-        hull_added_mass: keep the hull's added-mass matrix M_A (Eq. 15) in the body's
-            mass matrix (default True). MuJoCo's fluid model has no added-mass
-            acceleration term; False removes it as there.
+        hull_added_mass: the added mass of the water around the fish, one of
+            ADDED_MASS_MODELS (True = "spheroid", False = "none"):
+            "spheroid" (default): the paper's Eq. (15), M_A of the equivalent prolate
+            spheroid (``hydro``) on the rigid body. "links" (needs recoil=True): Eq. (15)'s
+            diagonal M_A per link, from ``robofish_mj.hydro.added_mass_table`` (Lamb's
+            coefficients of each hull ellipsoid, the fin plate's Eq. (2) m_a and pitch
+            inertia), each at its link's centre in its link's axes: the numbers and the law
+            of the MuJoCo model's mass matrix (:meth:`link_added_mass`). The body then has
+            no body-level M_A, so ``added_mass_coriolis`` has nothing to act on; the
+            velocity-product (Kirchhoff, C_A) terms are per link. Zero when
+            ``params.fluid.added_mass`` is False, as in MuJoCo. With fin_model="paper" the
+            fin's normal added mass is Eq. (2)'s F_V already and is not added again.
+            "none": no M_A (MuJoCo with ``params.fluid.added_mass`` False).
         tow_drag: only with hull_model="ellipsoid": a measured straight-line tow
             coefficient c (kg/m, D = c U^2, e.g. MuJoCo's); the difference between c and
             the ellipsoid law's own straight tow drag is added as X_|u|u, so the
@@ -126,7 +139,7 @@ class AnalyticFish:
         added_mass_coriolis: bool = True,
         recoil: bool = False,
         hull_model: str = "fossen",
-        hull_added_mass: bool = True,
+        hull_added_mass: bool | str = True,
         tow_drag: float | None = None,
         forces: bool = True,
     ):
@@ -134,6 +147,13 @@ class AnalyticFish:
             raise ValueError(f"fin_model must be one of {', '.join(FIN_MODELS)}; got {fin_model!r}")
         if hull_model not in HULL_MODELS:
             raise ValueError(f"hull_model must be one of {', '.join(HULL_MODELS)}; got {hull_model!r}")
+        added_mass = {True: "spheroid", False: "none"}.get(hull_added_mass, hull_added_mass)
+        if added_mass not in ADDED_MASS_MODELS:
+            raise ValueError(f"hull_added_mass must be True, False or one of {', '.join(ADDED_MASS_MODELS)}; "
+                             f"got {hull_added_mass!r}")
+        if added_mass == "links" and not recoil:
+            raise ValueError("hull_added_mass='links' needs recoil=True: the fixed-base tail does not move the body, "
+                             "so per-link added mass has no body to act on; use 'spheroid' (Eq. 15) there")
         if tow_drag is not None and hull_model != "ellipsoid":
             raise ValueError("tow_drag here is the ellipsoid hull's correction; for the Fossen hull use "
                              "BodyHydro.with_tow_drag (analytic.simulate(tow_drag=...) does that)")
@@ -143,6 +163,7 @@ class AnalyticFish:
         self.recoil = bool(recoil)
         self.lateral_force = bool(lateral_force) or self.recoil
         self.hull_model = hull_model
+        self.added_mass = added_mass
         self.forces = bool(forces)
         self.chain = TailChain.from_params(params)
         self.body = RigidBody.from_params(params)
@@ -172,8 +193,17 @@ class AnalyticFish:
         if tow_drag is not None:
             u_ref = 0.2  # m/s, inside the swimming range; the law is quadratic there to < 0.5 %
             self._x_tow = float(tow_drag) - ellipsoid_tow_drag(params, u_ref) / u_ref**2
+        # Per-link added mass (link_added_mass): head, links 2-4, fin; (5, 3) each, link axes.
+        self._am_mass, self._am_inertia = added_mass_table(params) if added_mass == "links" else (np.zeros((5, 3)),) * 2
+        if fin_model == "paper":
+            self._am_mass = self._am_mass.copy()
+            self._am_mass[4, 1] = 0.0  # Eq. (2)'s F_V is the fin's normal added mass already (D5)
+        # Kirchhoff's velocity products: for hull links from the ellipsoid law when it applies
+        # (as MuJoCo's ellipsoid model gives them there), else here; for the fin always here.
+        ell_on = hull_model == "ellipsoid" and self.forces
+        self._am_kirchhoff = np.array([0.0 if ell_on else 1.0] * 4 + [1.0])[:, None]
         # Eq. (13): M = M_RB + M_A (constant); C(nu) = m2c(M_RB) + m2c(M_A) = m2c(M) (linear in M).
-        m_added = self.body.added_mass(self.hydro, rho=rho) if hull_added_mass else np.zeros((6, 6))
+        m_added = self.body.added_mass(self.hydro, rho=rho) if added_mass == "spheroid" else np.zeros((6, 6))
         self.m_total = self.body.m_rb + m_added
         self.m_inv = np.linalg.inv(self.m_total)
         # Matrix whose m2c gives C_RB + C_A (Eq. 17) or C_RB alone.
@@ -236,7 +266,8 @@ class AnalyticFish:
 
         Returns:
             dict: "x", "y" (4,) m; "B" (4, 2, 4) dr_k/dtheta (m); "rel" (4, 2) relative
-            velocity (m/s); "V" (4, 2) inertial velocity (m/s); "b" (4, 2) (m/s^2);
+            velocity (m/s); "V" (4, 2) inertial velocity (m/s); "b" (4, 2) (m/s^2), of
+            which "rel_bias" (4, 2) is the relative motion's own theta_dot^2 part;
             "phi", "phid" (4,) (rad, rad/s); "J" (4, 2, 10) partial velocities in
             [nu, theta_dot].
         """
@@ -262,7 +293,7 @@ class AnalyticFish:
         J[:, 1, 5] = x
         J[:, :, 6:] = B
         return {"x": x, "y": yk, "B": B, "rel": rel, "V": V, "b": b, "phi": phi, "phid": phid, "J": J,
-                "theta_dot": np.asarray(theta_dot, dtype=float)}
+                "theta_dot": np.asarray(theta_dot, dtype=float), "rel_bias": rel_bias}
 
     def coupled_mass(self, links: dict, nu) -> tuple[np.ndarray, np.ndarray]:
         """Mass matrix (10, 10) and velocity-product forces (10,) of body + tail, recoil mode.
@@ -270,7 +301,8 @@ class AnalyticFish:
         M = blockdiag(M_RB + M_A, 0) + K(theta) - K(0) + diag(0, armature), with the tail
         links' K = sum_k m_k J_k^T J_k + I_k J_wk J_wk^T (J_wk: r -> 1, theta -> -S_k);
         h = [C(nu) nu, 0] + sum_k m_k J_k^T b_k - (the same for the straight rigid tail).
-        Order [u, v, w, p, q, r, theta_2..theta_5].
+        With per-link added mass (hull_added_mass="links") M and h also carry
+        :meth:`link_added_mass`'s A and -f. Order [u, v, w, p, q, r, theta_2..theta_5].
         """
         m, J = self._m_tail, links["J"]
         K = np.einsum("k,kai,kaj->ij", m, J, J)
@@ -297,7 +329,68 @@ class AnalyticFish:
         M[:6, :6] += self.m_total
         M[6:, 6:] += np.diag(self.chain.armature)
         h[:6] += coriolis_vector(self.m_coriolis, nu)
+        if self.added_mass == "links":
+            A, f = self.link_added_mass(links, nu)
+            M += A
+            h -= f
         return M, h
+
+    def link_added_mass(self, links: dict, nu) -> tuple[np.ndarray, np.ndarray]:
+        """Added mass of the head, links 2-4 and the fin, each at its centre in its own axes (Eq. 15 per link).
+
+        The water's reaction on a link with added mass M_A and inertia I_A (diagonal,
+        ``hydro.added_mass_table``) is Kirchhoff's (Lamb 1932, §124), in link axes:
+            F = -M_A dv/dt - w x (M_A v),   T = -I_A dw/dt - v x (M_A v) - w x (I_A w),
+        v, w the link's velocity and angular velocity through still water, d/dt in the link
+        frame: dv/dt = R^T a - w x v with a the centre's inertial acceleration in body axes,
+        a = J_p [nu'; theta''] + b_p, and dw/dt = R^T (J_r [nu'; theta''] + b_r). The
+        acceleration terms go into the mass matrix, A = sum B_p^T M_A B_p + B_r^T I_A B_r
+        (B = R^T J), the rest into f. The velocity products w x (M_A v), v x (M_A v),
+        w x (I_A w) are left out on the hull links when MuJoCo's ellipsoid law applies
+        (hull_model="ellipsoid"): it has them already. This is the MuJoCo model's law
+        (``hydro.added_mass_core``) on the analytic kinematics: link centres in the body
+        plane, R = Rz(-phi_k), link angular velocity (p, q, r - phi_k').
+
+        Returns:
+            (A (10, 10) kg, kg m, kg m^2; f (10,) N, N m), order [u, v, w, p, q, r, theta_2..theta_5].
+        """
+        nu = np.asarray(nu, dtype=float)
+        qd = np.concatenate([nu, links["theta_dot"]])
+        x = np.concatenate([[self._x_head], links["x"]])
+        y = np.concatenate([[0.0], links["y"]])
+        # Jacobians of the five centres (5, 3, 10), body axes: v = nu_1 + omega x r_k + r_k'.
+        Jp = np.zeros((5, 3, 10))
+        Jp[:, 0, 0] = Jp[:, 1, 1] = Jp[:, 2, 2] = 1.0
+        Jp[:, 0, 5], Jp[:, 1, 5] = -y, x
+        Jp[:, 2, 3], Jp[:, 2, 4] = y, -x
+        Jp[1:, :2, 6:] = links["B"]
+        Jr = np.zeros((5, 3, 10))
+        Jr[:, 0, 3] = Jr[:, 1, 4] = Jr[:, 2, 5] = 1.0
+        Jr[1:, 2, 6:] = -_S
+        om = nu[3:]
+        rel = np.zeros((5, 3))
+        rel[1:, :2] = links["rel"]
+        rel_bias = np.zeros((5, 3))
+        rel_bias[1:, :2] = links["rel_bias"]
+        bp = np.cross(om, rel + Jp @ qd) + rel_bias  # omega x r' + omega x V + r''|theta'^2
+        phid = np.concatenate([[0.0], links["phid"]])
+        br = np.stack([-om[1] * phid, om[0] * phid, np.zeros(5)], axis=1)  # omega x (0, 0, -phi')
+        # to link axes: R^T = Rz(phi) in the body plane
+        c, s = np.cos(np.concatenate([[0.0], links["phi"]])), np.sin(np.concatenate([[0.0], links["phi"]]))
+        Rt = np.zeros((5, 3, 3))
+        Rt[:, 0, 0], Rt[:, 0, 1], Rt[:, 1, 0], Rt[:, 1, 1], Rt[:, 2, 2] = c, -s, s, c, 1.0
+        Bp, Br = Rt @ Jp, Rt @ Jr
+        v, w = Bp @ qd, Br @ qd
+        ab = np.einsum("kij,kj->ki", Rt, bp)
+        alb = np.einsum("kij,kj->ki", Rt, br)
+        m, ia = self._am_mass, self._am_inertia
+        A = np.einsum("ka,kai,kaj->ij", m, Bp, Bp) + np.einsum("ka,kai,kaj->ij", ia, Br, Br)
+        P, L = m * v, ia * w
+        kir = self._am_kirchhoff
+        F = -m * (ab - np.cross(w, v)) - kir * np.cross(w, P)
+        T = -ia * alb - kir * (np.cross(v, P) + np.cross(w, L))
+        f = np.einsum("kai,ka->i", Bp, F) + np.einsum("kai,ka->i", Br, T)
+        return A, f
 
     def hull_fluid_forces(self, links: dict, nu) -> tuple[np.ndarray, np.ndarray]:
         """Generalized forces of MuJoCo's ellipsoid law on the head and links 2-4 (hull_model="ellipsoid").

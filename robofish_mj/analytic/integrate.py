@@ -54,7 +54,7 @@ def simulate(
     added_mass_coriolis: bool = True,
     recoil: bool = False,
     hull_model: str = "fossen",
-    hull_added_mass: bool = True,
+    hull_added_mass: bool | str = True,
     progress=None,
 ) -> Trajectory:
     """Swim the analytic model (the paper's Eqs. 1-21 with SPEC's corrections) from rest.
@@ -89,7 +89,9 @@ def simulate(
             (AnalyticFish's recoil); False = the paper's fixed-base chain.
         hull_model: "fossen" (D(nu) of Eqs. 18-19) or "ellipsoid" (MuJoCo's ellipsoid
             fluid law on head and tail links at their own velocities, AnalyticFish).
-        hull_added_mass: keep M_A (Eq. 15); False = none, as in MuJoCo's fluid model.
+        hull_added_mass: "spheroid" (True): the paper's Eq. (15) M_A on the rigid body;
+            "links" (with recoil): the per-link added mass of hull ellipsoids and fin that
+            the MuJoCo model carries (AnalyticFish); "none" (False): no M_A.
         progress: optional callable ``progress(sim_time_done)`` (s), called per segment chunk.
 
     Returns:

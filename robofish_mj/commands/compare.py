@@ -6,14 +6,16 @@ FishParams, the same gait functions (robofish_mj.gait) and the same fin force
 law (Lighthill trailing-edge force + lift F_J, SPEC §5.2). By default the
 analytic model also gets what the MuJoCo model has and the paper's model lacks:
 the tail's reaction on the body (``recoil``: body u, v, r and the tail as one
-Lagrangian system) and MuJoCo's ellipsoid fluid law on the head and each tail
-link (``hull_model="ellipsoid"``), with no hull added mass (MuJoCo's fluid model
-has no added-mass acceleration term) and the straight-line tow drag measured on
-the MuJoCo model (:func:`measure_tow_drag`, SPEC §5.3). What is left is the
-3-D multibody (MuJoCo: tail links pitch and roll with the head, COMs below
-the hull centres, implicitfast at 1 ms) against the planar tail on a Fossen
-body (analytic, BDF). ``--no-recoil --hull fossen --hull-added-mass`` runs the
-paper's own analytic model instead.
+Lagrangian system), MuJoCo's ellipsoid fluid law on the head and each tail
+link (``hull_model="ellipsoid"``), the added mass of each hull link and of the
+fin with the numbers MuJoCo's mass matrix carries (``hull_added_mass="links"``,
+``robofish_mj.hydro.added_mass_table``) and the straight-line tow drag measured
+on the MuJoCo model (:func:`measure_tow_drag`, SPEC §5.3). ``--no-hull-added-mass``
+takes the added mass out of both (``params.fluid.added_mass`` False in MuJoCo).
+What is left is the 3-D multibody (MuJoCo: tail links pitch and roll with the
+head, COMs below the hull centres, implicitfast at 1 ms) against the planar tail
+on a Fossen body (analytic, BDF). ``--no-recoil --hull fossen`` runs the paper's
+own analytic model instead (with Eq. 15's spheroid M_A).
 
 JSON: {"forward": {"mujoco": {...}, "analytic": {...}}, "ccw": {...}, "cw": {...}};
 each inner object has surge_speed_mps, mean_thrust_N, peak_thrust_N,
@@ -72,12 +74,15 @@ def register(sub) -> None:
     p.add_argument("--hull", choices=("ellipsoid", "fossen"), default="ellipsoid",
                    help="analytic hull fluid forces: MuJoCo's ellipsoid law on head and tail links (default) or the "
                         "paper's Fossen D(nu) with no drag on the tail links")
-    p.add_argument("--hull-added-mass", action="store_true",
-                   help="keep the analytic hull's added mass M_A (Eq. 15; MuJoCo has none): +35 %% surge at defaults")
+    p.add_argument("--hull-added-mass", action=argparse.BooleanOptionalAction, default=True,
+                   help="added mass in both models (default): MuJoCo's mass matrix and, with recoil, the analytic "
+                        "model carry the same per-link Lamb/Eq. (2) added mass (hydro.added_mass_table); with "
+                        "--no-recoil the analytic body has the paper's Eq. (15) spheroid M_A. "
+                        "--no-hull-added-mass: in neither")
     p.add_argument("--munk", action="store_true",
-                   help="keep the analytic hull's added-mass Coriolis terms C_A (Eq. 17, Munk moments); "
-                        "off by default: MuJoCo's short hull ellipsoids have almost none, and with them the "
-                        "BG = 3 mm body is pitch-unstable above ~0.2 m/s")
+                   help="keep the added-mass Coriolis terms C_A of the analytic body-level M_A (Eq. 17, Munk "
+                        "moments; only with --no-recoil, where M_A is the spheroid's); with per-link added mass "
+                        "the links' velocity products are always in (the ellipsoid law's and the fin's)")
     p.add_argument("--fin-model", choices=("lighthill", "paper"), default="lighthill",
                    help="analytic fin law: Lighthill + lift as MuJoCo (default) or the paper's Eqs. (2)-(3)")
     p.set_defaults(func=run)
@@ -134,7 +139,7 @@ def measure_tow_drag(params=None, *, speeds=TOW_SPEEDS) -> dict:
 
 def compare(params=None, *, duration: float = 20.0, tow_drag: float | None = None, munk: bool = False,
             fin_model: str = "lighthill", recoil: bool = True, hull_model: str = "ellipsoid",
-            hull_added_mass: bool = False, gaits=GAITS, progress=None) -> tuple[dict, dict]:
+            hull_added_mass: bool = True, gaits=GAITS, progress=None) -> tuple[dict, dict]:
     """Run each gait in both models.
 
     Args:
@@ -148,7 +153,10 @@ def compare(params=None, *, duration: float = 20.0, tow_drag: float | None = Non
         recoil: analytic tail and body coupled (the tail's reaction on the head), as MuJoCo.
         hull_model: analytic hull fluid forces: "ellipsoid" (MuJoCo's law on head and tail
             links, default) or "fossen" (the paper's D(nu), no drag on the tail links).
-        hull_added_mass: keep the analytic hull's M_A (MuJoCo has none).
+        hull_added_mass: added mass in both models. True: ``params.fluid.added_mass`` on in
+            MuJoCo and, in the analytic model, the same per-link added mass with recoil
+            (``hull_added_mass="links"``) or Eq. (15)'s spheroid M_A without. False: in
+            neither (``params.fluid.added_mass`` off in MuJoCo).
         gaits: patterns to run.
         progress: optional callable(fraction_done) over all runs, 0..1.
 
@@ -158,7 +166,8 @@ def compare(params=None, *, duration: float = 20.0, tow_drag: float | None = Non
     from .. import analytic
     from ..params import DEFAULT
 
-    params = params if params is not None else DEFAULT
+    params = (params if params is not None else DEFAULT).replace(fluid__added_mass=bool(hull_added_mass))
+    analytic_added_mass = ("links" if recoil else "spheroid") if hull_added_mass else "none"
     mj_sim = _mujoco_simulate()
     out, trajs = {}, {}
     for i, gait in enumerate(gaits):
@@ -166,7 +175,7 @@ def compare(params=None, *, duration: float = 20.0, tow_drag: float | None = Non
         mj = mj_sim(params, gait=gait, duration=duration, progress=cb)
         an = analytic.simulate(params, gait=gait, duration=duration, tow_drag=tow_drag,
                                added_mass_coriolis=munk, fin_model=fin_model, recoil=recoil,
-                               hull_model=hull_model, hull_added_mass=hull_added_mass)
+                               hull_model=hull_model, hull_added_mass=analytic_added_mass)
         trajs[gait] = {"mujoco": mj, "analytic": an}
         out[gait] = {"mujoco": mj.summary(), "analytic": an.summary()}
     return out, trajs
@@ -228,7 +237,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     drag = "hull's own drag" if tow is None else f"tow drag {tow:g} kg/m"
     print(f"robofish compare: {args.duration:g} s per run; analytic: {args.fin_model} fin, {args.hull} hull, {drag}, "
-          f"recoil {'off' if args.no_recoil else 'on'}, M_A {'on' if args.hull_added_mass else 'off'}, "
+          f"recoil {'off' if args.no_recoil else 'on'}, "
+          f"M_A {('spheroid' if args.no_recoil else 'per link, as MuJoCo') if args.hull_added_mass else 'off (both)'}, "
           f"C_A {'on' if args.munk else 'off'}")
     for gait in GAITS:
         print(f"\n  {gait:<28} {'mujoco':>10} {'analytic':>10}")
