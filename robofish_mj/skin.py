@@ -47,12 +47,19 @@ class CarpOutline:
     Coordinates along the body are xi = distance from the nose / body length
     (nose to caudal base, i.e. links 1-4); depths are fractions of the maximum
     depth. Sources: FishBase's species summary of *Cyprinus carpio*
-    (https://fishbase.se, "Morphology": fusiform, laterally compressed body, body
-    depth 1:3.2-4.8 in standard length, caudal fin deeply emarginate) and the
-    body measurements of farmed common carp by Mohammed, Fadhil and Aytekin
-    (Selcuk J. Agric. Food Sci., total length 45.8 cm, fork length 38.0 cm, body
-    depth 14.4 cm). Values marked "by eye" are chosen to resemble a carp's side
-    view; they are not measured.
+    (https://fishbase.se/summary/Cyprinus-carpio.html, "Morphology": fusiform,
+    laterally compressed body, body depth 1:3.2-4.8 in standard length, caudal fin
+    deeply emarginate; colours: brownish-green back, golden flanks, yellowish
+    belly) and the body measurements of farmed common carp by Mohammed, Fadhil and
+    Aytekin, "Some phenotypic parameters of marketable common carp ... in Kirkuk
+    province of Iraq", Selcuk J. Agric. Food Sci.
+    (http://sjafs.selcuk.edu.tr/sjafs/article/view/1119; total length 45.8 cm,
+    fork length 38.0 cm, body depth 14.4 cm). The outline itself is a closed-form
+    smooth profile (a NACA 4-digit thickness law with a peduncle), not a digitised
+    silhouette; values marked "by eye" are chosen to resemble a carp's side view
+    and are not measured. The robot's own hull sets the scale: its tallest section
+    (54 mm of 200 mm, 0.27 of the total length) lies between the wild carp above
+    (depth >= 1/4.8 of the standard length) and the farmed one (0.31 of the total).
     """
 
     # xi of the deepest section: a carp is deepest just ahead of the dorsal fin. By eye (0.3-0.4).
@@ -291,6 +298,7 @@ class _Layout:
     length: float  # nose to caudal base (m)
     depth: float
     width: float
+    outline: CarpOutline
 
     def xi(self, x):
         return (self.x_nose - np.asarray(x, float)) / self.length
@@ -298,8 +306,12 @@ class _Layout:
     def x(self, xi):
         return self.x_nose - np.asarray(xi, float) * self.length
 
+    def section(self, x):
+        """(centre_z, half_width, half_height) of the body at head-frame x (m), see :func:`body_section`."""
+        return body_section(self.xi(x), depth_m=self.depth, width_m=self.width, outline=self.outline)
 
-def _layout(p: FishParams) -> _Layout:
+
+def _layout(p: FishParams, outline: CarpOutline = CARP) -> _Layout:
     g = p.geometry
     lengths = g.link_lengths
     joints = [-lengths[0] / 2]
@@ -311,16 +323,17 @@ def _layout(p: FishParams) -> _Layout:
         length=float(sum(lengths[:4])),
         depth=2.0 * max(g.hull_half_heights),
         width=2.0 * max(g.hull_half_widths),
+        outline=outline,
     )
 
 
-def _body_piece(lay: _Layout, i: int, outline: CarpOutline):
+def _body_piece(lay: _Layout, i: int):
     """Mesh of hull piece i (0 head .. 3 link4) in the head frame, with joint caps.
 
     Returns:
         vertices (n, 3), faces (m, 3), texture coordinates (n, 2), unit normals (n, 3).
     """
-    sec = lambda x: body_section(lay.xi(x), depth_m=lay.depth, width_m=lay.width, outline=outline)  # noqa: E731
+    sec = lay.section
     front = lay.x_nose if i == 0 else lay.joints[i - 1]
     back = lay.joints[i]
     n = max(int(math.ceil((front - back) / _STATION_M)), 3)
@@ -352,9 +365,11 @@ def _body_piece(lay: _Layout, i: int, outline: CarpOutline):
     tube = slice(n_front, n_front + len(section))
     zc, w, h = (section[:, j][:, None] for j in (1, 2, 3))
     dzc, dw, dh = (slope[:, j][:, None] for j in range(3))
+    # (dP/dphi) x (dP/dx) for P = (x, w cos phi, zc + h sin phi): outward
+    shape = (len(section), _RING + 1)
     normals[tube] = np.stack(
-        [-w * sp * (dzc + dh * sp) - h * dw * cp**2, np.broadcast_to(h * cp, sp.shape * 0 + (len(section), _RING + 1)),
-         np.broadcast_to(w * sp, (len(section), _RING + 1))], axis=-1
+        [-w * sp * (dzc + dh * sp) - h * dw * cp**2, np.broadcast_to(h * cp, shape), np.broadcast_to(w * sp, shape)],
+        axis=-1,
     )
     for rows, xj in caps:
         zcj, wj, hj = (float(v) for v in sec(xj))
@@ -369,7 +384,7 @@ def _body_piece(lay: _Layout, i: int, outline: CarpOutline):
 
 def _median_fin_rows(lay: _Layout, outline: CarpOutline) -> list:
     """Outlines of the dorsal and anal fins in the head frame's x-z plane: rows (r, 3) of (x, z_lo, z_hi)."""
-    sec = lambda x: body_section(lay.xi(x), depth_m=lay.depth, width_m=lay.width, outline=outline)  # noqa: E731
+    sec = lay.section
     out = []
     # dorsal: tall front ray, outline concave behind it; rooted inside the back
     a, b, hgt = outline.dorsal
@@ -405,13 +420,14 @@ def _split_rows(rows: np.ndarray, x_lo: float, x_hi: float):
 
 def _paired_fins(lay: _Layout, outline: CarpOutline) -> list:
     """Pectoral and pelvic fins, both sides, as (vertices, faces, root x) in the head frame."""
-    sec = lambda x: body_section(lay.xi(x), depth_m=lay.depth, width_m=lay.width, outline=outline)  # noqa: E731
+    sec = lay.section
     out = []
-    for (xi_root, length), droop, spread in ((outline.pectoral, 0.3, 0.9), (outline.pelvic, 0.4, 0.55)):
+    # (xi of the root, length / depth), droop and spread of the fin's axis, root depth below the centre line / h
+    for (xi_root, length), droop, spread, low in ((outline.pectoral, 0.3, 0.9, 0.55), (outline.pelvic, 0.4, 0.55, 0.8)):
         x = float(lay.x(xi_root))
         zc, w, h = (float(v) for v in sec(x))
         chord_len = length * lay.depth
-        root_z = zc - (0.55 if droop < 0.8 else 0.85) * h
+        root_z = zc - low * h
         for side in (1.0, -1.0):
             root_y = side * w * math.sqrt(max(1.0 - ((root_z - zc) / h) ** 2, 0.0)) * 0.85
             # s along the fin (back, out and down), q across it, n its normal
@@ -435,7 +451,7 @@ def _caudal_fin(lay: _Layout, p: FishParams, outline: CarpOutline):
     """Forked caudal fin over the fin plate, (vertices, faces) in the fin body's frame."""
     length = p.geometry.link_lengths[4]
     tip = outline.lobe_span * 0.5 * p.fin.span
-    zc, _, h = (float(v) for v in body_section(1.0, depth_m=lay.depth, width_m=lay.width, outline=outline))
+    zc, _, h = (float(v) for v in lay.section(lay.x(1.0)))
     root = 0.9 * h
     notch = outline.fork_depth * length
     z = np.linspace(-tip, tip, 41)
@@ -493,7 +509,7 @@ def add(spec, params: FishParams | None = None, *, bodies, hidden, outline: Carp
     import mujoco
 
     p = params or DEFAULT
-    lay = _layout(p)
+    lay = _layout(p, outline)
     handles = [spec.body(name) for name in bodies]
     for name, body in zip(bodies, handles):
         if body is None or not body.explicitinertial:
@@ -513,7 +529,7 @@ def add(spec, params: FishParams | None = None, *, bodies, hidden, outline: Carp
 
     origins = [0.0, *lay.joints]  # x of each body's frame origin in the straight head frame
     for i in range(4):
-        verts, faces, uv, normals = _body_piece(lay, i, outline)
+        verts, faces, uv, normals = _body_piece(lay, i)
         _add_mesh_geom(spec, handles[i], f"skin_{bodies[i]}", verts, faces, uv, "carp_skin", [origins[i], 0, 0], normals)
 
     # fins: each piece on the link it sits over, the median fins cut at the joints
@@ -541,7 +557,7 @@ def add(spec, params: FishParams | None = None, *, bodies, hidden, outline: Carp
     # eyes: a golden iris and a black pupil on each side of the head
     xi_eye, diameter = outline.eye
     x = float(lay.x(xi_eye))
-    zc, w, h = (float(v) for v in body_section(xi_eye, depth_m=lay.depth, width_m=lay.width, outline=outline))
+    zc, w, h = (float(v) for v in lay.section(x))
     r = 0.5 * diameter * lay.depth
     ez = zc + 0.3 * h
     ey = w * math.sqrt(1.0 - 0.09) - 0.45 * r
