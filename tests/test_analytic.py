@@ -378,11 +378,15 @@ def test_ellipsoid_law_is_dissipative_and_quadratic():
 
 
 def test_recoil_yaws_the_head_and_swims():
-    tr = simulate(gait="forward", duration=1.5, recoil=True, hull_model="ellipsoid", hull_added_mass=False,
+    # A gait with a heavy link 2 swing at an eighth-period lag (the earlier default): the tail's
+    # reaction swings the head by ~ +-8 deg per beat (MuJoCo: similar). The default gait's
+    # quarter-period lag is chosen to cancel that recoil, so it would not show it.
+    p = FishParams().replace(gait__amplitudes_deg=(3.0, 8.0, 24.0), gait__phase_lag=math.pi / 4)
+    tr = simulate(p, gait="forward", duration=1.5, recoil=True, hull_model="ellipsoid", hull_added_mass=False,
                   added_mass_coriolis=False, tow_drag=0.75)
     late = tr.t > 0.8
     yaw = np.degrees(tr.euler_ned[late, 2])
-    assert np.ptp(yaw) > 10.0  # head recoil: ~ +-8 deg per beat (MuJoCo: similar)
+    assert np.ptp(yaw) > 10.0
     assert tr.velocity_body[-1, 0] > 0.05
     with pytest.raises(ValueError, match="hull_model"):
         simulate(duration=0.1, hull_model="potential")
