@@ -13,7 +13,7 @@ from robofish_mj import cli, execution, kinematics
 from robofish_mj.commands import optimize as opt
 from robofish_mj.params import DEFAULT
 
-LIMITS = {"--max-roll": 8.0, "--max-pitch": 8.0}
+LIMITS = {"--max-roll": 12.0, "--max-pitch": 12.0}
 
 
 def _json(argv, capsys) -> dict:

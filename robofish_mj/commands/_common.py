@@ -121,7 +121,7 @@ def open_backend(args):
     from ..cli import UserError
 
     if args.threads is not None and args.backend != "local":
-        raise UserError(f"--threads applies to --backend local only; --backend {args.backend} runs one thread per task")
+        raise UserError(f"--threads applies to --backend local only, not --backend {args.backend}")
     try:
         return execution.create(args.backend, threads=args.threads) if args.backend == "local" else execution.create(args.backend)
     except ImportError as exc:

@@ -20,7 +20,8 @@ Variables, each searched inside its box (cma's bound transform; every candidate
 simulated lies inside it): tail-beat frequency 1.5-3.5 Hz (the carp's 1.818-
 2.857 Hz, widened); the servo amplitudes Theta_2..Theta_4, 0-35 deg each (the
 commanded joint travel; the servo's tracking error adds < 1 deg); the phase lag
-Delta between successive joints, 0-90 deg (a head-to-tail wave). With
+Delta between successive joints, 0-120 deg (a head-to-tail wave, up to a third
+of a period per joint). With
 ``--design`` also the tail link lengths l_2..l_5: the head l_1 = 0.044 m and the
 0.200 m body length fixed, each tail link >= 2 % of the 0.156 m tail, by the
 stick-breaking map of ``kinematics.fractions_from_unit`` (the bounds of the
@@ -35,8 +36,8 @@ it below every feasible candidate of its generation, by how far it is off
 (Deb's feasibility rules), so CMA-ES moves away from it.
 
 ``--budget`` counts the candidates the search simulates; the baseline (the
-default gait, 2.857 Hz, (3, 8, 24) deg, 45 deg, the paper's links) is one swim
-more, in the first batch. The best gait is then swum again through the path of
+default gait of ``params.Gait`` and the paper's links, each value clipped into
+its box) is one swim more, in the first batch, and the search's start. The best gait is then swum again through the path of
 ``robofish swim`` (``swim.simulate``) and its ``swim_command`` re-simulates it by
 hand.
 
@@ -78,7 +79,7 @@ OBJECTIVES = {
 }
 FREQUENCY_HZ = (1.5, 3.5)
 AMPLITUDE_DEG = (0.0, 35.0)  # joints <= 35 deg (commanded servo amplitude)
-PHASE_LAG_DEG = (0.0, 90.0)
+PHASE_LAG_DEG = (0.0, 120.0)
 LINK_MIN_FRACTION = 0.02  # smallest tail link / tail length, as in kinematics.fit_link_lengths
 SIGMA0 = 0.25  # CMA-ES initial step, in units of each variable's box width
 METRICS = ("surge_speed_mps", "cost_of_transport", "head_yaw_rms_deg", "max_abs_roll_deg", "max_abs_pitch_deg",
@@ -183,9 +184,14 @@ class Problem:
                                    geometry__link_lengths=c.link_lengths_m)
 
     def baseline(self) -> Candidate:
-        """The default gait and links (inside every box)."""
+        """The default gait and links, each value clipped into its box."""
         g = self.params.gait
-        return Candidate(g.frequency, tuple(g.amplitudes_deg), math.degrees(g.phase_lag), tuple(self.params.geometry.link_lengths))
+
+        def clip(v, box):
+            return float(min(box[1], max(box[0], v)))
+
+        return Candidate(clip(g.frequency, FREQUENCY_HZ), tuple(clip(a, AMPLITUDE_DEG) for a in g.amplitudes_deg),
+                         clip(math.degrees(g.phase_lag), PHASE_LAG_DEG), tuple(self.params.geometry.link_lengths))
 
     def value(self, summary: dict) -> float:
         """The objective's value of a swim (its unit), NaN if the swim failed."""
@@ -387,7 +393,8 @@ def write_plot(result: dict, traj, path: str, *, map_rows: list[dict] | None = N
     so_far = np.array([h["best_value"] if h["best_value"] is not None else np.nan for h in hist], dtype=float)
     ax.step(ev, so_far, where="post", color="k", lw=1.2, label="best so far")
     if result["baseline_value"] is not None and math.isfinite(result["baseline_value"]):
-        ax.axhline(result["baseline_value"], color="0.5", ls="--", lw=1, label="baseline (default gait)")
+        ax.axhline(result["baseline_value"], color="0.5", ls="--", lw=1,
+                   label="baseline (default gait)" + ("" if result["baseline"]["feasible"] else ", infeasible"))
     ax.set_xlabel("evaluation")
     ax.set_ylabel(label)
     ax.set_title(f"CMA-ES, {result['evaluations']} swims of {result['duration_s']:g} s ({result['sense']})")
@@ -411,11 +418,16 @@ def write_plot(result: dict, traj, path: str, *, map_rows: list[dict] | None = N
         bad = [r for r in map_rows if not r["feasible"]]
         for ax, key in zip(axes[1], ("surge_speed_mps", "cost_of_transport")):
             draw_map(fig, ax, map_rows, key, lag, ylabel="amplitude scale of the best gait (-)")
+            target = result["target_speed_mps"]
+            if target is not None:
+                cs = ax.tricontour([r["frequency_Hz"] for r in map_rows], [r["amplitude_scale"] for r in map_rows],
+                                   [r["surge_speed_mps"] for r in map_rows], levels=[target], colors="C1", linewidths=1.5)
+                ax.clabel(cs, fmt=lambda v: f"U = {v:g} m/s", fontsize=7)
             if bad:
-                ax.plot([r["frequency_Hz"] for r in bad], [r["amplitude_scale"] for r in bad], "x", color="C3", ms=5,
-                        label="|roll| or |pitch| over the limit")
+                ax.plot([r["frequency_Hz"] for r in bad], [r["amplitude_scale"] for r in bad], "x", color="r", ms=10,
+                        mew=2.5, label="|roll| or |pitch| over the limit")
             ax.plot(b["frequency_Hz"], 1.0, "*", color="C1", mec="k", ms=16, label=f"optimised: {b[key]:.3g}")
-            ax.legend(fontsize=7, loc="lower right")
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     save_figure(fig, path, dpi=100)
 
 
@@ -427,19 +439,19 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--objective", choices=tuple(OBJECTIVES), default="speed",
                         help="speed (max surge speed), cost_of_transport or head_steadiness (min, at >= --target-speed)")
-    parser.add_argument("--target-speed", type=_common.ranged_float("--target-speed", 0.0, 2.0, lo_open=True, unit="m/s"),
+    parser.add_argument("--target-speed", metavar="V", type=_common.ranged_float("--target-speed", 0.0, 2.0, lo_open=True, unit="m/s"),
                         default=None, help="slowest surge speed (m/s) cost_of_transport and head_steadiness may pick")
-    parser.add_argument("--budget", type=_common.ranged_int("--budget", 4, 100_000), default=64,
+    parser.add_argument("--budget", metavar="N", type=_common.ranged_int("--budget", 4, 100_000), default=64,
                         help="candidate swims of the search (default 64; the baseline is one more)")
-    parser.add_argument("--duration", type=_common.ranged_float("--duration", 1.0, 600.0, unit="s"), default=5.0,
+    parser.add_argument("--duration", metavar="S", type=_common.ranged_float("--duration", 1.0, 600.0, unit="s"), default=5.0,
                         help="simulated time per swim (s, default 5)")
-    parser.add_argument("--seed", type=_common.ranged_int("--seed", 0, 2**31 - 2), default=0, help="random seed (default 0)")
-    parser.add_argument("--popsize", type=_common.ranged_int("--popsize", 4, 10_000), default=None,
+    parser.add_argument("--seed", metavar="N", type=_common.ranged_int("--seed", 0, 2**31 - 2), default=0, help="random seed (default 0)")
+    parser.add_argument("--popsize", metavar="N", type=_common.ranged_int("--popsize", 4, 10_000), default=None,
                         help="candidates per generation (default 4 + 3 ln n, fewer for small budgets)")
     parser.add_argument("--design", action="store_true", help="also search the tail link lengths l_2..l_5")
-    parser.add_argument("--max-roll", type=_common.ranged_float("--max-roll", 0.0, 90.0, lo_open=True, unit="deg"),
+    parser.add_argument("--max-roll", metavar="DEG", type=_common.ranged_float("--max-roll", 0.0, 90.0, lo_open=True, unit="deg"),
                         default=10.0, help="largest |roll| over a swim (deg, default 10)")
-    parser.add_argument("--max-pitch", type=_common.ranged_float("--max-pitch", 0.0, 90.0, lo_open=True, unit="deg"),
+    parser.add_argument("--max-pitch", metavar="DEG", type=_common.ranged_float("--max-pitch", 0.0, 90.0, lo_open=True, unit="deg"),
                         default=10.0, help="largest |pitch| over a swim (deg, default 10)")
     _common.add_backend_arguments(parser)
     parser.add_argument("--plot", metavar="FILE", default=None,
