@@ -23,6 +23,7 @@ y port, z up, m) and shifted into its own body's frame (origin at its joint).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -264,7 +265,7 @@ def skin_texture(width: int = _TEXTURE_PX[0], height: int = _TEXTURE_PX[1]) -> n
     return (np.clip(rgb, 0.0, 1.0) * 255).astype(np.uint8)
 
 
-def sand_texture(size: int = 256, seed: int = 7) -> np.ndarray:
+def sand_texture(size: int = 128, seed: int = 7) -> np.ndarray:
     """RGB sand texture (size, size, 3) uint8, tileable: wave ripples over fine grain."""
     rng = np.random.default_rng(seed)
     t = np.arange(size, dtype=np.float32) / size
@@ -277,6 +278,14 @@ def sand_texture(size: int = 256, seed: int = 7) -> np.ndarray:
     light = 0.72 + 0.3 * ripple + 0.12 * (grain - 0.5)
     base = np.array([0.70, 0.63, 0.47], dtype=np.float32)
     return (np.clip(light[..., None] * base, 0.0, 1.0) * 255).astype(np.uint8)
+
+
+@functools.cache
+def _texture(kind: str) -> np.ndarray:
+    """The default skin or sand texture, made once per process (they do not depend on params); read-only."""
+    img = skin_texture() if kind == "skin" else sand_texture()
+    img.flags.writeable = False
+    return img
 
 
 def _set_texture(tex, img: np.ndarray) -> None:
@@ -517,10 +526,10 @@ def add(spec, params: FishParams | None = None, *, bodies, hidden, outline: Carp
     for name in hidden:
         spec.geom(name).group = HYDRO_GROUP
 
-    _set_texture(spec.add_texture(name="carp_skin"), skin_texture())
+    _set_texture(spec.add_texture(name="carp_skin"), _texture("skin"))
     sand = spec.texture("sand")  # scene.xml's floor
     if sand is not None:
-        _set_texture(sand, sand_texture())
+        _set_texture(sand, _texture("sand"))
     skin = spec.add_material(name="carp_skin", specular=0.5, shininess=0.6, emission=0.15)
     skin.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "carp_skin"
     spec.add_material(name="carp_fin", rgba=[0.80, 0.42, 0.20, 0.7], specular=0.3, shininess=0.4)
