@@ -39,8 +39,8 @@
     <camera name="chase" mode="trackcom" pos="-0.4 0.4 0.35" xyaxes="-1 -1 0 0.35 -0.35 0.8" fovy="45"/>
     <!-- for path tracking (P1, P2): follows the fish's COM from 0.95 m back-port and 0.85 m up, so the
          fish (about 80 px long at 640x480) and a few metres of path and trail around it are in view -->
-    <!-- close three-quarter view of the fish from front-starboard (0.39 m away): stills, talk slides -->
-    <camera name="portrait" mode="trackcom" pos="0.10 -0.34 0.10" xyaxes="0.91 0.415 0 -0.112 0.246 0.963" fovy="45"/>
+    <!-- close three-quarter view of the fish from front-starboard and above (0.4 m away): stills, slides -->
+    <camera name="portrait" mode="trackcom" pos="0.16 -0.30 0.14" xyaxes="0.806 0.591 0 -0.215 0.293 0.932" fovy="45"/>
     <camera name="path" mode="trackcom" pos="-0.64 0.675 0.85" xyaxes="-0.726 -0.688 0 0.465 -0.491 0.737" fovy="50"/>
   </worldbody>
 </mujoco>
