@@ -1,6 +1,8 @@
 <!--
-  Water scene for robofish: the fish, an underwater look (fog/haze), a sandy floor 6 m down,
-  lights and an overview camera. The fish starts at the world origin (depth 0 = reference depth).
+  Water scene for robofish: the fish, an underwater look (fog/haze), a sandy floor 4 m down (below
+  P1's 3 m and P2's 1.28 m), a light from above and cameras. The fish starts at the world origin
+  (depth 0 = reference depth). robofish_mj.model.load() adds the carp skin (robofish_mj/skin.py)
+  and fills the sand texture with generated ripples.
   Rendering (robofish_mj.render): fog is a scene flag MuJoCo leaves off, so FrameRenderer turns it
   on; fog distances are in units of statistic/extent (1 m). Costs on CPU llvmpipe, 640x480: no
   shadows or MSAA (quality below); the floor's render grid is 1 m (size[2]; 0.1 m cost ~2x a frame);
@@ -37,10 +39,10 @@
     <camera name="top" mode="trackcom" pos="0 0 1.2" xyaxes="1 0 0 0 1 0" fovy="60"/>
     <!-- follows the fish's COM from behind-port-above (0.4 m back, 0.4 m to port, 0.35 m up) -->
     <camera name="chase" mode="trackcom" pos="-0.4 0.4 0.35" xyaxes="-1 -1 0 0.35 -0.35 0.8" fovy="45"/>
-    <!-- for path tracking (P1, P2): follows the fish's COM from 0.95 m back-port and 0.85 m up, so the
-         fish (about 80 px long at 640x480) and a few metres of path and trail around it are in view -->
     <!-- close three-quarter view of the fish from front-starboard and above (0.4 m away): stills, slides -->
     <camera name="portrait" mode="trackcom" pos="0.16 -0.30 0.14" xyaxes="0.806 0.591 0 -0.215 0.293 0.932" fovy="45"/>
+    <!-- for path tracking (P1, P2): follows the fish's COM from 0.95 m back-port and 0.85 m up, so the
+         fish (about 80 px long at 640x480) and a few metres of path and trail around it are in view -->
     <camera name="path" mode="trackcom" pos="-0.64 0.675 0.85" xyaxes="-0.726 -0.688 0 0.465 -0.491 0.737" fovy="50"/>
   </worldbody>
 </mujoco>
