@@ -69,31 +69,33 @@ def main() -> None:
     ap.add_argument("--device", default=None, help="Warp device (default: cuda if present, else cpu)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
+    import warp as wp
+
     from robofish_mj.warp.batch import default_device
 
+    wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
     device = a.device or default_device()
     sizes = [int(s) for s in a.sizes.split(",")]
     warm = time.perf_counter()
     warp_rate(1, 0.002, device)  # compiles (or loads from Warp's kernel cache) every kernel
     warm = time.perf_counter() - warm
-    rows = []
+    out = {"device": device_name(device), "c_threads": os.cpu_count(), "duration_s": a.duration,
+           "warm_up_s": warm, "rows": []}
+    if not a.json:
+        print(f"Warp device: {out['device']}; C batch: mujoco.rollout on {out['c_threads']} threads; "
+              f"{a.duration:g} s per fish; warm-up (kernel compile/load) {warm:.1f} s")
+        print(f"{'N':>6} {'Warp fish-s/s':>14} {'C fish-s/s':>11} {'Warp/C':>7} {'Warp set-up s':>14}", flush=True)
     for n in tqdm(sizes, desc="warp_batch", unit="N"):
         row = {"n": n, "warp": warp_rate(n, a.duration, device)}
         if n <= a.c_max:
             row["c"] = c_rate(n, a.duration)
             row["warp_over_c"] = row["warp"]["fish_s_per_s"] / row["c"]["fish_s_per_s"]
-        rows.append(row)
-    out = {"device": device_name(device), "c_threads": os.cpu_count(), "duration_s": a.duration,
-           "warm_up_s": warm, "rows": rows}
+        out["rows"].append(row)
+        if not a.json:  # each row as it is measured (large N take minutes on a CPU)
+            c = f"{row['c']['fish_s_per_s']:11.2f} {row['warp_over_c']:7.3f}" if "c" in row else f"{'-':>11} {'-':>7}"
+            tqdm.write(f"{n:>6} {row['warp']['fish_s_per_s']:14.2f} {c} {row['warp']['setup_s']:14.1f}")
     if a.json:
         print(json.dumps(out, indent=2))
-        return
-    print(f"Warp device: {out['device']}; C batch: mujoco.rollout on {out['c_threads']} threads; "
-          f"{a.duration:g} s per fish; warm-up (kernel compile/load) {warm:.1f} s")
-    print(f"{'N':>6} {'Warp fish-s/s':>14} {'C fish-s/s':>11} {'Warp/C':>7} {'Warp set-up s':>14}")
-    for r in rows:
-        c = f"{r['c']['fish_s_per_s']:11.2f} {r['warp_over_c']:7.3f}" if "c" in r else f"{'-':>11} {'-':>7}"
-        print(f"{r['n']:>6} {r['warp']['fish_s_per_s']:14.2f} {c} {r['warp']['setup_s']:14.1f}")
 
 
 if __name__ == "__main__":

@@ -194,9 +194,10 @@ def test_divergence_is_reported_with_its_time():
 
 
 # Measured on Warp's CPU device against C MuJoCo (native callback), forward and CCW, 1 ms steps:
-# over the first second, position 3e-7 m, yaw 2e-6 rad, joint angles 2e-7 rad, thrust 1e-6 N.
-# Bounds below leave ~30x of headroom for other CPUs; float32 round-off grows with time.
-TRACK_1S = {"position_ned": 1e-5, "euler_ned": 1e-4, "joint_angles": 1e-5, "tail_tip_ned": 1e-5}
+# over the first second, position 3e-7 m, Euler angles 1.4e-6 rad, joint angles 2e-7 rad, body velocities
+# 5e-6 (m/s, rad/s), thrust 8e-7 N; over 5 s mean speed and yaw rate within 2e-6 relative.
+# Bounds below leave ~20x of headroom for other CPUs; float32 round-off grows with time.
+TRACK_1S = {"position_ned": 1e-5, "euler_ned": 3e-5, "joint_angles": 1e-5, "tail_tip_ned": 1e-5, "velocity_body": 1e-4}
 
 
 @needs_warp
@@ -221,3 +222,17 @@ def test_swims_track_c_mujoco():
         assert np.abs(tw.fin_thrust[first] - tc.fin_thrust[first]).max() < 1e-4 * np.ptp(tc.fin_thrust)
         assert np.abs(w.power[first] - c.power[first]).max() < 1e-4 * np.ptp(c.power)
     assert c_runs[1].summary["yaw_rate_dps"] > 10 * abs(c_runs[0].summary["yaw_rate_dps"])  # it does turn
+
+
+@needs_warp
+def test_each_run_swims_from_rest():
+    """FishBatch.run starts from the rest keyframe every time: two runs give the same samples."""
+    from robofish_mj.warp.batch import FishBatch
+
+    m = fishmodel.load(DEFAULT)
+    ctrl = np.stack([batch.open_loop_controls(m, DEFAULT, g, 20) for g in ("forward", "ccw")])
+    fb = FishBatch([DEFAULT, DEFAULT], ctrl, [0, 1], record_every=5, device="cpu")
+    first, second = fb.run(), fb.run()
+    assert first.shape == (5, 2, second.shape[2])
+    np.testing.assert_array_equal(first, second)
+    assert np.abs(first[-1, 0, 18:22] - first[-1, 1, 18:22]).max() > 1e-4  # the two gaits differ

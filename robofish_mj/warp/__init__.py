@@ -27,8 +27,8 @@ def available() -> bool:
 def require() -> None:
     """Raise ImportError naming the pip extra if mujoco_warp or warp is missing."""
     try:
-        import mujoco_warp  # noqa: F401
         import warp  # noqa: F401
+        import mujoco_warp  # noqa: F401
     except ImportError as exc:
         raise ImportError(f"the Warp backend needs mujoco-warp and warp-lang ({exc.name} is missing): {GPU_HINT}") from None
 

@@ -28,6 +28,10 @@ class WarpBackend(execution._Closing):
 
     def __init__(self, *, device: str | None = None):
         require()
+        import warp as wp
+
+        # Warp's banner and kernel-load lines would mix into the command's stdout (--json)
+        wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
         from .batch import default_device, simulate
 
         self.device = device or default_device()

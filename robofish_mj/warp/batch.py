@@ -31,7 +31,6 @@ state how closely the two agree. The closed loop is not ported: open loop only.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 
 import numpy as np
@@ -291,6 +290,8 @@ class FishBatch:
             self.wd = mjw.put_data(m0, d0, nworld=self.nworld)
             if len(self.mjmodels) > 1:
                 self.wd.qpos.assign(np.stack([_rest_data(self.mjmodels[k]).qpos for k in self.world_of]))
+            # the rest state every run starts from
+            self._rest = {name: wp.clone(getattr(self.wd, name)) for name in ("qpos", "qvel", "act", "time", "qacc_warmstart")}
             self.which = wp.array(np.asarray(which, dtype=np.int32), dtype=int)
             self.table = wp.zeros((self.chunk, self.controls.shape[1], m0.nu), dtype=float)
             self.clock = wp.zeros(2, dtype=int)  # [step within the chunk, sample within the chunk]
@@ -323,9 +324,11 @@ class FishBatch:
         self._record_sample()
 
     def run(self, progress=None) -> np.ndarray:
-        """Step the whole run; returns the samples (nsample + 1, nworld, NREC) float32, sample 0 at rest."""
+        """Swim the whole run from rest; returns the samples (nsample + 1, nworld, NREC) float32, sample 0 at rest."""
         out = np.zeros((self.nsample + 1, self.nworld, NREC), dtype=np.float32)
         with wp.ScopedDevice(self.device):
+            for name, rest in self._rest.items():
+                wp.copy(getattr(self.wd, name), rest)
             self.wd.ctrl.zero_()
             self.clock.zero_()
             self.hydro.reset_limiter_count()
