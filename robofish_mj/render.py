@@ -277,7 +277,9 @@ class FrameRenderer:
         self.show_hydro = bool(show_hydro)
         self._option = mujoco.MjvOption()
         self._option.geomgroup[HYDRO_GROUP] = self.show_hydro
-        self._skin_geoms = np.flatnonzero(model.geom_group == SKIN_GROUP) if self.show_hydro else np.zeros(0, int)
+        # see-through skin only where there is hidden physics geometry to see (a skinless model has none)
+        hidden = self.show_hydro and bool(np.any(model.geom_group == HYDRO_GROUP))
+        self._skin_geoms = np.flatnonzero(model.geom_group == SKIN_GROUP) if hidden else np.zeros(0, int)
 
     @staticmethod
     def _camera_id(model, camera) -> int:

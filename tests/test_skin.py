@@ -175,6 +175,13 @@ def test_show_hydro_draws_the_ellipsoids_inside_a_see_through_skin(models):
     assert not hull & drawn[False], "the ellipsoids are drawn without --show-hydro"
     assert hull <= drawn[True]
     assert (np.abs(imgs[True] - imgs[False]).sum(axis=2) > 40).mean() > 0.005
+    # a skinless model draws its ellipsoids opaque either way: show_hydro changes nothing
+    bare = models[False]
+    plain = []
+    for show in (False, True):
+        with render.FrameRenderer(bare, camera="tracking", width=320, height=240, show_hydro=show) as fr:
+            plain.append(fr.render(_posed(bare)))
+    np.testing.assert_array_equal(plain[0], plain[1])
 
 
 def test_render_command_show_hydro(tmp_path, capsys):
