@@ -12,6 +12,10 @@ Frames: overlay points are given in the paper's NED earth frame (x forward,
 y starboard, z down, m), as ``Trajectory.position_ned``; MuJoCo's world is
 (x, -y, -z) of that (``robofish_mj.model.NED_FLIP``).
 
+Look: the fish is drawn with its carp skin (``robofish_mj.skin``, geom group 2);
+``show_hydro=True`` also draws the hull ellipsoids, fin plate and ballasts the
+physics uses (group 3, hidden by default) inside a see-through skin.
+
 Cost: 640x480 on llvmpipe (EGL, 2 CPU cores) is a few ms a frame with the
 scene.xml defaults (no shadows, no MSAA); run ``benchmarks/frame_time.py``.
 """
