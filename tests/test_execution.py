@@ -19,7 +19,12 @@ def local_ray():
     ray = pytest.importorskip("ray")
     if ray.is_initialized():
         pytest.skip("a Ray session is already running in this process")
-    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    kw = dict(address="local", num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    try:
+        ray.init(**kw)
+    except Exception:  # Ray's start-up can time out on an oversubscribed machine: one more try
+        ray.shutdown()
+        ray.init(**kw)
     yield ray
     ray.shutdown()
 

@@ -139,3 +139,15 @@ def test_bad_input_is_one_line_exit_2(argv, message, capsys):
     assert code == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+def test_design_run_keeps_the_body_and_resimulates(capsys):
+    r = _json(["optimize", "--design", "--budget", "4", "--duration", "1.5", "--seed", "1", "--max-roll", "30",
+               "--max-pitch", "30", "--json"], capsys)
+    assert r["design"] and r["evaluations"] == 4 and r["best"] is not None
+    wave = kinematics.CARP_WAVE
+    for h in r["history"]:
+        assert h["link_lengths_m"][0] == wave.x_start and sum(h["link_lengths_m"]) == pytest.approx(wave.body_length)
+    best = r["best"]
+    swum = _json(shlex.split(best["swim_command"])[1:], capsys)
+    assert swum["surge_speed_mps"] == pytest.approx(best["surge_speed_mps"], rel=0.02)
