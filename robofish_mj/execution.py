@@ -2,9 +2,11 @@
 
 A *job* is one open-loop swim from rest (:class:`Job`: a FishParams, its gait
 and amplitude scale); every backend runs a list of jobs through the same
-function, :func:`evaluate`, which is :func:`robofish_mj.batch.simulate` with
-``errors="record"``, so all backends give the same numbers for the same jobs
-(each fish is integrated on its own; chunking and threads do not change it).
+function, :func:`evaluate`: :func:`robofish_mj.batch.simulate` with
+``errors="record"`` for ``local`` and ``ray``, which therefore give the same
+numbers for the same jobs, bit for bit (each fish is integrated on its own;
+chunking, threads and processes do not change it), or another batch function
+with its interface (``warp``: float32, close to the C path but not equal).
 
 Backends:
     local  today's threads: chunks of jobs through ``mujoco.rollout`` on all
