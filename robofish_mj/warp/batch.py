@@ -54,7 +54,8 @@ _UNUSED_UNBATCHED = {"dof_length"}
 # Mesh data: read only for collisions and rendering; ignored where no mesh geom collides
 # (the carp skin, robofish_mj.skin, is visual: contype = conaffinity = 0).
 _VISUAL_PREFIXES = ("mesh_", "oct_")
-_CHUNK_STEPS = 2000  # controls uploaded to the device this many steps at a time
+_CHUNK_STEPS = 2000  # controls uploaded to the device at most this many steps at a time
+_CHUNK_BYTES = 64 << 20  # and the device's sample buffer kept below this
 
 
 def default_device() -> str:
@@ -170,7 +171,7 @@ def put_fish(params, *, device=None, compiled=None):
             visual = all(_visual_meshes(m) for m in mjmodels)
             _per_world_fields(wm, wms, world_of, dataclasses.fields(mjw_types.Model), "", visual)
             _per_world_fields(wm.opt, [w.opt for w in wms], world_of, dataclasses.fields(type(wm.opt)), "opt.", visual)
-        hyd = WarpHydro(mjmodels[0], list(params), nworld=len(params), device=device)
+        hyd = WarpHydro(mjmodels, distinct, world_of, device=device)
     wm.callback.passive = hyd
     return mjmodels, world_of, wm, hyd
 
@@ -284,7 +285,8 @@ class FishBatch:
         self.controls = np.ascontiguousarray(np.transpose(controls, (1, 0, 2)), dtype=np.float32)  # (nstep, K, nu)
         self.nstep = self.controls.shape[0]
         self.nsample = self.nstep // self.every
-        self.chunk = max(1, _CHUNK_STEPS // self.every) * self.every
+        samples = min(_CHUNK_STEPS // self.every, _CHUNK_BYTES // (4 * NREC * self.nworld))
+        self.chunk = max(1, samples) * self.every
         with wp.ScopedDevice(device):
             d0 = _rest_data(m0)
             self.wd = mjw.put_data(m0, d0, nworld=self.nworld)

@@ -333,7 +333,7 @@ _FPRM = ("inflow_speed", "rho", "span", "half_chord", "lift_scale", "reactive_sc
 
 
 class WarpHydro:
-    """The passive callback of a MuJoCo Warp batch: buoyancy + fin forces for ``nworld`` fish.
+    """The passive callback of a MuJoCo Warp batch: added mass, buoyancy and fin forces for ``nworld`` fish.
 
     Install with ``mjw_model.callback.passive = WarpHydro(...)`` (done by
     :func:`robofish_mj.warp.batch.put_fish`). It adds to ``qfrc_passive``
@@ -341,10 +341,13 @@ class WarpHydro:
     per-model callback, unlike C MuJoCo's process-global ``mjcb_passive``.
 
     Args:
-        mjmodel: one compiled robofish MjModel of the batch (ids are looked up by name in it).
-        params: the FishParams of every world, length nworld (per-world fluid and fin parameters).
-        nworld: number of worlds.
+        mjmodels: the distinct compiled robofish MjModels of the batch (same structure; ids by name).
+        params: their FishParams (per-world fluid, fin and added-mass parameters).
+        world_of: for each world, the index of its model in ``mjmodels`` (length nworld).
         device: Warp device of the batch.
+
+    Raises:
+        ValueError: as ``hydro.Hydro`` (e.g. added mass on a model with 'simple' dofs).
 
     Attributes:
         readout: (nworld, NREADOUT) float32 Warp array, the layout of ``hydro.Hydro.last``:
@@ -353,48 +356,43 @@ class WarpHydro:
             limiter capped a force (zeroed by :meth:`reset_limiter_count`).
     """
 
-    def __init__(self, mjmodel, params, *, nworld: int, device=None):
+    def __init__(self, mjmodels, params, world_of, *, device=None):
         from .. import hydro
-        from .. import model as fishmodel
 
-        if len(params) != nworld:
-            raise ValueError(f"params has {len(params)} entries; need one per world ({nworld})")
-        ids = fishmodel.ids(mjmodel)
-        self.nworld, self.nv = nworld, mjmodel.nv
+        # hydro's own set-up per distinct fish (buoyancy rho V g, fin parameters, added-mass
+        # tables and Kirchhoff flags, its checks), so both paths start from the same numbers
+        hs = [hydro.Hydro(m, p) for m, p in zip(mjmodels, params)]
+        per_world = [hs[k] for k in world_of]
+        h0, mjmodel = hs[0], mjmodels[0]
+        ids = h0.ids
+        nworld = self.nworld = len(world_of)
+        self.nv = mjmodel.nv
         self.fin_body, self.fin_centre, self.fin_te, self.head = ids.fin_body, ids.fin_centre, ids.fin_te, ids.head
-        nb = len(ids.buoyant_geoms)
+        nb = len(h0.geoms)
         if nb > MAX_BUOY:
             raise ValueError(f"model has {nb} buoyant geoms; at most {MAX_BUOY} supported")
         self.nbuoy = nb
-        cols = {}
-        for p in set(params):
-            d = fishmodel.derive(p)
-            cols[p] = (
-                [p.fluid.density * v * p.fluid.gravity for v in d.volumes],
-                [p.fluid.inflow_speed, p.fluid.density, p.fin.span, p.fin.half_chord, p.fin.lift_scale,
-                 p.fin.reactive_scale, p.timestep],
-                1 if p.fluid.inflow == "fixed" else 0,
-            )
-        am = {p: hydro.added_mass_table(p) for p in set(params)}
-        self.added_mass = any(np.any(a[0]) or np.any(a[1]) for a in am.values())
-        kirchhoff = np.array([int(mjmodel.geom_fluid[g, 0] == 0.0) for g in ids.buoyant_geoms], dtype=np.int32)
+        self.added_mass = any(h.am_on for h in hs)
         m_row = np.zeros(mjmodel.nC, dtype=np.int32)  # row of each nonzero of the CSR mass matrix
         for i in range(mjmodel.nv):
             m_row[mjmodel.M_rowadr[i]:mjmodel.M_rowadr[i] + mjmodel.M_rownnz[i]] = i
-        buoy = np.array([cols[p][0] for p in params], dtype=np.float32)
-        fprm = np.array([cols[p][1] for p in params], dtype=np.float32)
-        fixed = np.array([cols[p][2] for p in params], dtype=np.int32)
+        buoy = np.array([h.buoyancy for h in per_world], dtype=np.float32)
+        fprm = np.array([list(h.fin_args[1:]) + [h.dt] for h in per_world], dtype=np.float32)
+        fixed = np.array([int(h.fin_args[0]) for h in per_world], dtype=np.int32)
+        kirchhoff = np.asarray(h0.am_kirchhoff, dtype=np.int32)
+        am_mass = np.array([h.am_mass for h in per_world], dtype=np.float32)
+        am_inertia = np.array([h.am_inertia for h in per_world], dtype=np.float32)
         with wp.ScopedDevice(device):
-            self.buoy_geom = wp.array(np.array(ids.buoyant_geoms, dtype=np.int32), dtype=int)
-            self.buoy_body = wp.array(np.array(ids.buoyant_bodies, dtype=np.int32), dtype=int)
+            self.buoy_geom = wp.array(np.asarray(h0.geoms, dtype=np.int32), dtype=int)
+            self.buoy_body = wp.array(np.asarray(h0.bodies, dtype=np.int32), dtype=int)
             self.buoyancy = wp.array(buoy, dtype=float)
             self.fprm = wp.array(fprm, dtype=float)
             self.fixed = wp.array(fixed, dtype=int)
             self.readout = wp.zeros((nworld, NREADOUT), dtype=float)
             self.kirchhoff = wp.array(kirchhoff, dtype=int)
             self.m_row = wp.array(m_row, dtype=int)
-            self.am_mass = wp.array(np.array([am[p][0] for p in params], dtype=np.float32), dtype=wp.vec3)
-            self.am_inertia = wp.array(np.array([am[p][1] for p in params], dtype=np.float32), dtype=wp.vec3)
+            self.am_mass = wp.array(am_mass, dtype=wp.vec3)
+            self.am_inertia = wp.array(am_inertia, dtype=wp.vec3)
             self._a_c = wp.zeros((nworld, self.nv), dtype=float)
             self._a_t = wp.zeros((nworld, self.nv), dtype=float)
             self._x_c = wp.zeros((nworld, self.nv), dtype=float)
