@@ -236,3 +236,25 @@ def test_each_run_swims_from_rest():
     assert first.shape == (5, 2, second.shape[2])
     np.testing.assert_array_equal(first, second)
     assert np.abs(first[-1, 0, 18:22] - first[-1, 1, 18:22]).max() > 1e-4  # the two gaits differ
+
+
+@needs_warp
+def test_sweep_on_warp_gives_the_local_numbers(tmp_path, capsys):
+    """The same command on --backend warp and --backend local: the same CSV to float32 accuracy."""
+    import csv
+
+    grid = ["sweep", "--frequencies", "2,2.5", "--amplitudes", "1", "--duration", "0.3", "--no-plot"]
+    tables = {}
+    for backend in ("warp", "local"):
+        out = tmp_path / f"{backend}.csv"
+        assert cli.main([*grid, "--csv", str(out), "--backend", backend]) == 0
+        with open(out, newline="") as f:
+            tables[backend] = list(csv.DictReader(f))
+    capsys.readouterr()
+    assert len(tables["warp"]) == len(tables["local"]) == 2
+    for w, c in zip(tables["warp"], tables["local"]):
+        assert w.keys() == c.keys() and w["error"] == c["error"] == ""
+        for key in c:
+            if key != "error":
+                # measured: <= 3e-4 relative (max pitch, a small angle); speeds and thrust ~1e-6
+                assert float(w[key]) == pytest.approx(float(c[key]), rel=2e-3, abs=1e-6), key
