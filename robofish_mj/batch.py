@@ -44,7 +44,7 @@ from .swim import open_loop_controls as swim_open_loop_controls
 from .trajectory import Trajectory
 
 __all__ = ["FishRun", "simulate", "open_loop_controls", "fish_mass", "head_yaw_rms_deg", "max_abs_joint_deg",
-           "failed_summary", "FAILED_KEYS"]
+           "failed_summary", "FAILED_KEYS", "batch_inputs"]
 
 # The metrics of a summary that are NaN for a fish that diverged (errors="record").
 FAILED_KEYS = (
