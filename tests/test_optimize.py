@@ -49,7 +49,7 @@ def test_improves_on_baseline_within_every_constraint(speed_run):
     best, base = r["best"], r["baseline"]
     assert r["evaluations"] == 16 and len(r["history"]) == 16 and r["objective"] == "speed"
     assert base["feasible"] and r["baseline_value"] == base["surge_speed_mps"]
-    assert best["value"] > r["baseline_value"]
+    assert r["improved"] and best["value"] > r["baseline_value"] and best["evaluation"] >= 1
     assert best["value"] == max(h["value"] for h in r["history"] if h["feasible"])
     assert all(_inside(h) for h in r["history"]) and _inside(best)
     assert best["max_abs_roll_deg"] <= LIMITS["--max-roll"] and best["max_abs_pitch_deg"] <= LIMITS["--max-pitch"]

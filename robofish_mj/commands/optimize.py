@@ -46,10 +46,12 @@ JSON keys (``--json``):
     the value), unit, target_speed_mps (null for speed), constraints (the
     boxes and limits above), baseline_value, baseline (its variables, value,
     feasible and metrics), best ({frequency_Hz, amplitudes_deg [3],
-    phase_lag_deg, link_lengths_m [5], value, evaluation, the swim's metrics:
+    phase_lag_deg, link_lengths_m [5], value, evaluation (0: the baseline,
+    when no candidate beat it), the swim's metrics:
     surge_speed_mps, cost_of_transport, head_yaw_rms_deg, max_abs_roll_deg,
     max_abs_pitch_deg, max_abs_joint_deg, strouhal, tail_amplitude_m,
     mean_power_W; swim_command}; null if no candidate was feasible),
+    improved (a candidate beat the feasible baseline),
     resimulated (the best swum by ``swim.simulate``: surge_speed_mps,
     head_yaw_rms_deg, max_abs_roll_deg, max_abs_pitch_deg, max_abs_joint_deg,
     value (null for cost_of_transport: swim does not record actuator power),
@@ -287,6 +289,10 @@ def optimize(problem: Problem, *, budget: int, duration: float, seed: int, backe
             s0 = summaries.pop(0)
             baseline = dict(base.as_dict(), value=problem.value(s0), feasible=problem.violation(s0) == 0.0,
                             **{m: s0.get(m) for m in METRICS}, error=s0.get("error"))
+            if baseline["feasible"]:  # the search's start competes too (evaluation 0)
+                best_value = baseline["value"]
+                best = dict(base.as_dict(), value=best_value, evaluation=0, **{m: s0.get(m) for m in METRICS},
+                            swim_command=base.swim_command(duration))
         values = [problem.value(s) for s in summaries]
         viol = [problem.violation(s) for s in summaries]
         es.tell(xs, fitness([v if math.isfinite(v) else 0.0 for v in values], viol, sense))
@@ -308,6 +314,7 @@ def optimize(problem: Problem, *, budget: int, duration: float, seed: int, backe
         "target_speed_mps": problem.target_speed_mps if OBJECTIVES[problem.objective][3] else None,
         "constraints": problem.constraints(),
         "baseline_value": baseline["value"], "baseline": baseline, "best": best,
+        "improved": best is not None and best["evaluation"] > 0,
         "evaluations": len(history), "generations": generation, "popsize": pop, "duration_s": duration,
         "seed": seed, "backend": backend.name, "design": problem.design, "history": history,
     }
@@ -500,6 +507,8 @@ def run(args: argparse.Namespace) -> int:
     if b is None:
         print("  no candidate met the constraints; loosen --max-roll / --max-pitch / --target-speed or raise --budget")
         return 0
+    if not result["improved"]:
+        print("  no candidate beat the baseline (raise --budget); the best is the baseline")
     print(f"  best (evaluation {b['evaluation']}): {b['value']:.4g} {unit} at {b['frequency_Hz']:.3f} Hz, "
           f"Theta = [{', '.join(f'{a:.2f}' for a in b['amplitudes_deg'])}] deg, Delta = {b['phase_lag_deg']:.1f} deg")
     if problem.design:
