@@ -83,8 +83,9 @@ def ramp(t, ramp_time: float):
 def servo_references(t, gait: Gait, *, amplitude_scale: float = 1.0, bias: float = 0.0):
     """Servo references theta_j^ref(t) and their rates, j = 2..4 (SPEC §1.5, D2).
 
-    theta_j^ref = s(t) [k Theta_j sin(2 pi f t - (j-2) Delta) + beta], with s the
-    start-up ramp and k = ``amplitude_scale`` (the speed channel, D10).
+    theta_j^ref = s(t) [k Theta_j sin(2 pi f t - phi_j) + beta], with s the start-up ramp,
+    k = ``amplitude_scale`` (the speed channel, D10) and phi_j = (j-2) Delta for joints 3-4,
+    phi_2 = -lead (``gait.joint2_lead_deg``; 0 gives the paper's wave).
 
     Args:
         t: time (s), float or array of shape (n,).
@@ -100,7 +101,7 @@ def servo_references(t, gait: Gait, *, amplitude_scale: float = 1.0, bias: float
     t = np.asarray(t, dtype=float)
     w = 2.0 * math.pi * gait.frequency
     amp = amplitude_scale * np.radians(np.asarray(gait.amplitudes_deg, dtype=float))
-    lag = gait.phase_lag * np.arange(3)
+    lag = gait.phase_lag * np.arange(3) - np.array([math.radians(gait.joint2_lead_deg), 0.0, 0.0])
     phase = w * t[..., None] - lag
     s, ds = ramp(t, gait.ramp_time)
     s, ds = s[..., None], ds[..., None]

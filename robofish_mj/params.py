@@ -274,14 +274,18 @@ class Gait:
 
     # f_T: tail-beat frequency (Hz). P: 2.857 Hz; carp range 1.818-2.857 Hz.
     frequency: float = 2.857
-    # Theta_2..Theta_4: servo reference amplitudes (deg). Calibrated with the phase lag below on
-    # the fish with added mass: 0.184 m/s from rest at St 0.27, head yaw 1.8 deg, snout 0.017 BL
+    # Theta_2..Theta_4: servo reference amplitudes (deg). Calibrated with the two phases below on
+    # the fish with added mass (CMA-ES on the recoil at 0.17 and 0.40 m/s, then scaled to the paper's
+    # speed): 0.184 m/s from rest at St 0.30, head yaw 5.3 deg, snout 0.022 BL, surge ripple 1 %
     # (docs/decisions.md, "Forward gait").
-    amplitudes_deg: tuple[float, float, float] = (9.0, 7.0, 21.0)
-    # Delta: phase lag between successive servo joints (rad). Calibrated: a quarter period lets
-    # joint 2 cancel the recoil of joints 3-4 on the head (Lighthill's recoil argument); pi/4 left
-    # the head yawing 15 deg per beat.
-    phase_lag: float = math.pi / 2
+    amplitudes_deg: tuple[float, float, float] = (7.1, 16.9, 25.2)
+    # Delta: phase lag between joints 2-3 and 3-4 (rad). Calibrated, 122 deg; the old pi/4 left the
+    # head yawing 15 deg per beat (Lighthill's recoil, uncancelled).
+    phase_lag: float = math.radians(122.0)
+    # Phase lead of joint 2 over the travelling wave (deg): joint 2 moves as sin(2 pi f t + lead),
+    # joints 3-4 as sin(2 pi f t - (j-2) Delta). Calibrated, -46 deg: with Delta, the two phases of
+    # joint 2 cancel both the yaw and the sway recoil of the head (0 = the paper's plain wave).
+    joint2_lead_deg: float = -46.0
     # beta_turn: bias on every driven joint for CCW (+) / CW (-) turns (deg). A, SPEC §1.5.
     turn_bias_deg: float = 15.0
     # A_max: raw-torque amplitude of the torque drive (N m). A, SPEC §2.
@@ -298,6 +302,7 @@ class Gait:
         check_range("gait.frequency", self.frequency, 0.0, 10.0, lo_open=True, unit="Hz")
         _check_tuple("gait.amplitudes_deg", self.amplitudes_deg, 3, 0.0, 45.0, unit="deg")
         check_range("gait.phase_lag", self.phase_lag, -math.pi, math.pi, unit="rad")
+        check_range("gait.joint2_lead_deg", self.joint2_lead_deg, -180.0, 180.0, unit="deg")
         check_range("gait.turn_bias_deg", self.turn_bias_deg, 0.0, 45.0, unit="deg")
         check_range("gait.torque_amplitude", self.torque_amplitude, 0.0, 0.5, unit="N m")
         check_range("gait.torque_phase_lag", self.torque_phase_lag, -math.pi, math.pi, unit="rad")
