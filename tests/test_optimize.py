@@ -151,3 +151,17 @@ def test_design_run_keeps_the_body_and_resimulates(capsys):
     best = r["best"]
     swum = _json(shlex.split(best["swim_command"])[1:], capsys)
     assert swum["surge_speed_mps"] == pytest.approx(best["surge_speed_mps"], rel=0.02)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--amplitudes", "5,10"], "--amplitudes needs 3 comma-separated values"),
+    (["--amplitudes", "5,10,50"], "--amplitudes must be in [0, 45] deg"),
+    (["--phase-lag", "nan"], "--phase-lag must be in [-180, 180] deg"),
+    (["--link-lengths", "0.04,0.04,0.04,0.04"], "--link-lengths needs 5 comma-separated values"),
+])
+def test_swim_gait_flags_reject_bad_input(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["swim", "--duration", "0.1", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
