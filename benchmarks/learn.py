@@ -5,9 +5,11 @@
 
 The policy is a = tanh(W f + b) (Gymnasium's normalised actions), f the
 observation elements that do not depend on where the fish is or which way it
-points: roll and pitch, the body velocities and the task's own targets and
-errors (``robofish_mj.gym`` observation names; not position, yaw, joint angles,
-ballast or fin thrust). 4 x (len(f) + 1) parameters, all zero at the start
+points and do not swing with the tail beat: roll and pitch, the body's linear
+velocities u, v, w and the task's own targets and errors (``robofish_mj.gym``
+observation names; not position, yaw, the angular rates p, q, r (+-4 rad/s at
+the beat), joint angles, ballast or fin thrust). 4 x (len(f) + 1) parameters
+(32 for Swim and Heading), all zero at the start
 (a = 0: amplitude scale 1.25, no turn bias, ballast centred). CMA-ES (the
 ``cma`` package, numpy only) maximises the episode return; every generation
 scores all candidates on the same episode seed (common random numbers), a new
@@ -36,7 +38,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 
 TASKS = ("robofish/Heading-v0", "robofish/Swim-v0")
-EXCLUDED = ("position.", "euler.yaw", "joint_angles.", "ballast.", "fin_thrust.", "reference.")
+EXCLUDED = ("position.", "euler.yaw", "velocity.p", "velocity.q", "velocity.r", "joint_angles.", "ballast.",
+            "fin_thrust.", "reference.")
 HELD_OUT = 1000  # first held-out seed
 
 _ENVS: dict = {}
