@@ -170,8 +170,8 @@ def test_close_releases_callback_and_is_idempotent():
 
 
 def test_bad_options():
-    with pytest.raises(ValueError, match="render_mode"):
-        gym.make("robofish/Swim-v0", render_mode="ansi")
+    with pytest.raises(ValueError, match="render_mode"), pytest.warns(UserWarning, match="render_mode"):
+        gym.make("robofish/Swim-v0", render_mode="ansi")  # Gymnasium warns first, the env refuses
     with pytest.raises(ValueError, match="unknown task_kwargs"):
         gym.make("robofish/Swim-v0", task_kwargs={"sped": 0.2})
     with pytest.raises(ValueError, match="width"):
