@@ -292,9 +292,10 @@ class Gait:
     torque_amplitude: float = 0.05
     # Delta for the torque drive (rad). A, SPEC §2.
     torque_phase_lag: float = math.pi / 3
-    # Scale of the fitted body-wave joint angles for ``--gait wave`` (-). C: the
-    # literature carp wave on this chain gives (4, 11, 11.5) deg; x1.8 swims at ~0.19 m/s.
-    wave_amplitude_scale: float = 1.8
+    # Scale of the fitted body-wave joint angles for ``--gait wave`` (-). Calibrated: the
+    # literature carp wave on this chain gives (4, 11, 11.5) deg; x1.25 swims at ~0.186 m/s with
+    # added mass (head yaw 8.7 deg: the fitted wave does not cancel the recoil as the default gait does).
+    wave_amplitude_scale: float = 1.25
     # Ramp-in time of the tail beat from rest (s). A: avoids an impulsive start.
     ramp_time: float = 0.5
 

@@ -47,15 +47,18 @@ MIN_DISTANCE = 1e-9  # m: nearer than this the fish sits on path(t) and steers a
 
 # Plant gains the default PI gains were sized for (SPEC §2; placeholders until
 # tuned on the MuJoCo plant). All are rough static/rate gains, per unit command.
-_G_SPEED = 0.16  # (m/s) per unit amplitude scale: Theta = (10, 15, 20) deg -> ~0.15 m/s (SPEC §5.2)
-_G_YAW = 3.3  # (rad/s) per rad of bias: +-15 deg -> 35-67 deg/s at ~0.15 m/s (SPEC §5.1-5.2)
+# Calibrated on the MuJoCo fish with added mass and the default gait (docs/decisions.md):
+_G_SPEED = 0.18  # (m/s) per unit amplitude scale: 0.184 m/s at scale 1, 0.099 at 0.55, 0.36 at 2
+_G_YAW = 1.52  # (rad/s) per rad of bias: +-15 deg of bias turns the fish at 22.9 deg/s (0.164 m/s)
 _G_TILT = 30.8  # rad per m of ballast: m_j / (m BG) = 0.008 / (0.0865 * 0.003) (SPEC §1.6, §2)
 
 
 def _speed_gains() -> RLCGains:
-    # SPEC §2 speed loop: lambda = K_i/K_p = 3 1/s, K_i G = 0.3 1/s -> settling 12-16 s.
-    ki = 0.3 / _G_SPEED
-    return RLCGains.from_pi(kp=ki / 3.0, ki=ki, u_min=0.0, u_max=2.5, u0=1.0)
+    # Calibrated on the fish with added mass (closedloop.run_step_test, 0.1 and 0.4 m/s): K_i G = 0.15 1/s,
+    # lambda = K_i/K_p = 1.5 1/s -> 8 % overshoot / 17 s at 0.1 m/s, 0.2 % / 1.6 s at 0.4 m/s. The starting
+    # values (K_i G = 0.3, lambda = 3) overshot the 0.1 m/s step by 16 %.
+    ki = 0.15 / _G_SPEED
+    return RLCGains.from_pi(kp=ki / 1.5, ki=ki, u_min=0.0, u_max=2.5, u0=1.0)
 
 
 def _yaw_gains() -> RLCGains:
