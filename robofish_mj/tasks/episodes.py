@@ -3,7 +3,8 @@
 The robustness check behind ``benchmarks/random_episodes.py`` and
 ``tests/test_random_episodes.py`` (issue 8). Actions are drawn uniformly from
 a box 1.5x as wide as the action spec (so the clipping is exercised too),
-in either action mode, a fresh one every ``hold`` control steps.
+in either action mode, a fresh one every ``hold`` control steps. Tasks load with
+no options, so each episode seed also draws the targets and ``track``'s path.
 
 Outcomes: an episode either ends with finite observations and no MuJoCo
 warning, or stops with a detected :class:`robofish_mj.tasks.DivergenceError`
@@ -25,12 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["random_episodes", "task_kwargs_for"]
-
-
-def task_kwargs_for(name: str) -> dict:
-    """The task options a randomised episode of ``name`` needs (the ``track`` task: path P1)."""
-    return {"path": "p1"} if name == "track" else {}
+__all__ = ["random_episodes"]
 
 
 def random_episodes(task_names: Sequence[str] | None = None, *, episodes_per_task: int = 10,
@@ -66,7 +62,7 @@ def random_episodes(task_names: Sequence[str] | None = None, *, episodes_per_tas
             for k in range(episodes_per_task):
                 mode = actions[k % len(actions)]
                 if mode not in envs:
-                    envs[mode] = load(name, task_kwargs=dict(task_kwargs_for(name), action=mode, random=0),
+                    envs[mode] = load(name, task_kwargs={"action": mode, "random": 0},
                                       environment_kwargs={"time_limit": time_limit})
                 env = envs[mode]
                 ep_seed = int(rng.integers(2**31))
