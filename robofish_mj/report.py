@@ -115,6 +115,8 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
         "ccw": _segment_stats(traj, 20.0, 50.0),
         "cw": _segment_stats(traj, 50.0, 80.0),
         "strouhal_forward": swim.simulate(p, gait="forward", duration=10.0, record_every=2).summary()["strouhal"],
+        "recoil_forward": {k: v for k, v in swim.simulate(p, gait="forward", duration=20.0, record_every=5).summary().items()
+                           if k in RECOIL_KEYS},
         "final_position_m": [float(v) for v in traj.position_ned[-1]],
     }
 
@@ -319,6 +321,14 @@ def _sec(v) -> str:
     return "never" if v is None else f"{v:.2f} s"
 
 
+RECOIL_KEYS = ("head_yaw_amplitude_deg", "snout_amplitude_bl", "surge_ripple", "limiter_active_fraction")
+
+
+def _pct(v):
+    """A fraction as a percentage (None and NaN pass through as None)."""
+    return None if v is None or not math.isfinite(v) else 100.0 * v
+
+
 def report_markdown(results: dict) -> str:
     """The report: Tables 1-3 and the free-swim numbers, paper beside ours, differences explained."""
     fs = results["free_swim"]
@@ -333,7 +343,7 @@ def report_markdown(results: dict) -> str:
         "",
         "| quantity | paper | ours | note |",
         "|---|---|---|---|",
-        f"| forward speed | 0.184 m/s | {fs['forward']['surge_speed_mps']:.3f} m/s | calibration target (SPEC §3: ±10 %) |",
+        f"| forward speed | 0.184 m/s | {fs['forward']['surge_speed_mps']:.3f} m/s | calibrated: the gait amplitudes and phases were fitted to it (docs/decisions.md) |",
         f"| turning speed (CCW / CW) | 0.474 m/s | {fs['ccw']['surge_speed_mps']:.3f} / {fs['cw']['surge_speed_mps']:.3f} m/s | the paper's figure is implausible: 1.61x thrust under quadratic drag gives ~0.23 m/s, and it exceeds the carp's 0.41 m/s maximum |",
         f"| yaw rate (CCW / CW) | – | {fs['ccw']['yaw_rate_dps']:+.1f} / {fs['cw']['yaw_rate_dps']:+.1f} deg/s | ±15° turning bias |",
         f"| fin thrust, cycle mean (forward) | 0.110 N | {fs['forward']['mean_thrust_N']:.3f} N (peak {fs['forward']['peak_thrust_N']:.3f} N) | our hull is calibrated to MuJoCo's lower drag (SPEC §5.3); thrust balances drag; the paper does not say mean or peak |",
@@ -376,8 +386,12 @@ def report_markdown(results: dict) -> str:
         "",
         "The rate-limited ballast is the one compared with the paper. Roll: the passive roll frequency is ~11 rad/s "
         "(tiny roll inertia), so well under a second is plausible. Pitch: the passive pitch frequency is ~3.8 rad/s "
-        "and 0.37 s would need ~30 % of the body mass moved ~5 cm in under 0.1 s (SPEC §3); 1-3 s is what a "
-        "ballast can do.",
+        "and 0.37 s would need ~30 % of the body mass moved ~5 cm in under 0.1 s (SPEC §3). \"never\" means the "
+        "2 % band was not kept to the end of the run: with the water's added mass in the model, 20° of roll needs "
+        "the roll ballast at its 12 mm stroke, and the swimming fish pitches nose-up (the beating tail's axial "
+        "added-mass reaction acts 3 mm above the CG), so the pitch ballast holds ~10 mm against a disturbance "
+        "that changes with speed. Both reach their set point within 1-3 s and hold it within 1.5° "
+        "(tests/test_closedloop.py); no gain tried kept the 2 % band (docs/decisions.md).",
         "",
         "Stairs (the paper's levels are garbled; D16: 2-s levels, roll −20° → 0° → +20° and pitch +20° → 0° → +20°, "
         "together, at 0.2 m/s; paper: settling 0.18-0.26 s, roll overshoot 27-27.5 %):",
@@ -392,8 +406,8 @@ def report_markdown(results: dict) -> str:
                      f"{_fmt(q['overshoot_pct'], '.1f', '–')} % | {_fmt(q['settling_time_s'], '.2f', '> 2 s')} |")
     lines += [
         "",
-        "A 2-s level is shorter than the pitch loop's settling time (1.8 s alone, longer while the roll "
-        "ballast moves too), so some levels do not settle before the next one starts.",
+        "A 2-s level is shorter than the pitch loop's settling time, so most levels do not settle before the next "
+        "one starts.",
         "",
         "## Table 3: path tracking RMSE (Eq. 31)",
         "",
@@ -410,6 +424,26 @@ def report_markdown(results: dict) -> str:
         "",
         "The paper's e_y << e_x is implausible over a full circle (P2), where e_x ≈ e_y is expected, and for P1 it "
         "is inconsistent with the yaw bandwidth of Table 1 (SPEC §3): compare the 3-D figures.",
+        "",
+        "## Recoil: how much the head moves within a beat (the paper reports none)",
+        "",
+        "Added mass of hull and fin is in the equations of motion (docs/model.md, \"Added mass\"); the gait "
+        "is calibrated on our own open-loop cases (docs/decisions.md), so P1 and P2 are held out. Targets: "
+        "head yaw <= 8° (a real carp ~1°), snout <= 0.03 BL (largemouth bass 0.004-0.012 BL), surge ripple "
+        "<= 10 %. The limiter column is the fraction of steps in which the fin-force stability limiter capped a force.",
+        "",
+        "| run | head yaw amplitude | snout amplitude | surge ripple | limiter active | largest driven joint |",
+        "|---|---|---|---|---|---|",
+    ]
+    rows = [("forward, open loop, 20 s from rest", fs.get("recoil_forward", {}))]
+    rows += [(f"{n.upper()}, closed loop", results["table3"][n]) for n in ("p1", "p2")]
+    for label, r in rows:
+        lines.append(f"| {label} | {_fmt(r.get('head_yaw_amplitude_deg'), '.1f', '–')}° | "
+                     f"{_fmt(r.get('snout_amplitude_bl'), '.3f', '–')} BL | {_fmt(_pct(r.get('surge_ripple')), '.1f', '–')} % | "
+                     f"{_fmt(_pct(r.get('limiter_active_fraction')), '.1f', '–')} % | {_fmt(r.get('max_abs_joint_deg'), '.0f', '–')}° |")
+    lines += [
+        "",
+        "Above ~0.27 m/s the driven joints pass 35°: at the paper's fixed 2.857 Hz, speed comes from amplitude alone.",
         "",
         "## Figures",
         "",

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from robofish_mj import hydro, model, swim
+from robofish_mj import batch, hydro, model, swim
 from robofish_mj.params import DEFAULT
 
 RHO = DEFAULT.fluid.density
@@ -241,3 +241,74 @@ def test_added_mass_adds_no_weight_hover_unchanged():
     assert np.max(np.abs(traj.position_ned[:, 2] - traj.position_ned[0, 2])) < 1e-3
     assert np.max(np.abs(np.degrees(traj.euler_ned[:, :2]))) < 0.1
     assert traj.summary()["limiter_active_fraction"] == 0.0
+
+
+# --- what the added mass does to swimming (slow: seconds of simulation each) -------------------
+
+def _open_loop(dt: float, scales):
+    return batch.simulate(DEFAULT.replace(timestep=dt), amplitude_scales=list(scales), duration=12.0,
+                          record_every=max(1, int(round(0.005 / dt))))
+
+
+@pytest.mark.slow
+def test_forward_swim_converged_in_time_step():
+    """dt = 1 ms against 0.25 ms, default and fast gait: speed within 2 %, head yaw amplitude within 10 %."""
+    coarse, fine = _open_loop(0.001, (1.0, 2.0)), _open_loop(0.00025, (1.0, 2.0))
+    for c, f in zip(coarse, fine):
+        assert c.summary["surge_speed_mps"] == pytest.approx(f.summary["surge_speed_mps"], rel=0.02)
+        assert c.summary["head_yaw_amplitude_deg"] == pytest.approx(f.summary["head_yaw_amplitude_deg"], rel=0.10)
+
+
+@pytest.mark.slow
+def test_default_gait_is_calibrated_and_steady_headed():
+    """From rest: 0.184 m/s +- 5 % (calibrated) at St 0.2-0.4 with driven joints <= 35 deg, and the
+    recoil targets: head yaw <= 8 deg, snout <= 0.03 BL, surge ripple <= 10 %, no limiter."""
+    traj = swim.simulate(duration=20.0, record_every=5)
+    s = traj.summary()
+    assert s["surge_speed_mps"] == pytest.approx(0.184, rel=0.05)
+    assert 0.2 <= s["strouhal"] <= 0.4
+    assert np.degrees(np.max(np.abs(traj.joint_angles[:, :3]))) <= 35.0
+    assert s["head_yaw_amplitude_deg"] <= 8.0
+    assert s["snout_amplitude_bl"] <= 0.03
+    assert s["surge_ripple"] <= 0.10
+    assert s["limiter_active_fraction"] == 0.0
+
+
+@pytest.mark.slow
+def test_limiter_inactive_in_the_closed_loop():
+    """The fin-force stability limiter shapes nothing: inactive in >= 99 % of the callback's evaluations."""
+    from robofish_mj import closedloop
+
+    for path in ("p1", "p2"):
+        assert closedloop.run_track(path, duration=20.0).summary()["limiter_active_fraction"] <= 0.01
+    assert closedloop.run_step_test("speed", 0.4, duration=20.0).summary()["limiter_active_fraction"] <= 0.01
+
+
+@pytest.mark.slow
+def test_p2_converged_in_time_step():
+    """P2 closed loop, 20 s, dt = 1 ms against 0.25 ms: speed within 2 %, head yaw amplitude within 10 %."""
+    from robofish_mj import closedloop
+
+    coarse = closedloop.run_track("p2", duration=20.0).summary()
+    fine = closedloop.run_track("p2", duration=20.0, params=DEFAULT.replace(timestep=0.00025)).summary()
+    assert coarse["mean_speed_mps"] == pytest.approx(fine["mean_speed_mps"], rel=0.02)
+    assert coarse["head_yaw_amplitude_deg"] == pytest.approx(fine["head_yaw_amplitude_deg"], rel=0.10)
+
+
+@pytest.mark.slow
+def test_p2_recoil_targets():
+    """20 s of P2 (0.40 m/s, speed by amplitude at 2.857 Hz): head yaw <= 8 deg and snout <= 0.03 BL."""
+    from robofish_mj import closedloop
+
+    s = closedloop.run_track("p2", duration=20.0).summary()
+    assert s["head_yaw_amplitude_deg"] <= 8.0
+    assert s["snout_amplitude_bl"] <= 0.03
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="measured 0.101 at 0.405 m/s: speed by amplitude alone ripples the surge just past 10 % on "
+                          "P2; driving speed by tail-beat frequency is the way out (not done yet)", strict=False)
+def test_p2_surge_ripple_target():
+    from robofish_mj import closedloop
+
+    assert closedloop.run_track("p2", duration=20.0).summary()["surge_ripple"] <= 0.10
