@@ -287,6 +287,8 @@ def main() -> None:
         ap.error(f"--dts-ms must be numbers in ms separated by commas, got {a.dts_ms!r}")
     if not dts or min(dts) <= a.ref_ms or a.ref_ms <= 0 or max(dts) > 50:
         ap.error(f"--dts-ms must lie in ({a.ref_ms:g}, 50] ms, above --ref-ms > 0; got {a.dts_ms!r}")
+    if a.jobs < 1 or a.threads < 1:
+        ap.error(f"--jobs and --threads must be >= 1, got {a.jobs} and {a.threads}")
     if not 0 < a.duration <= 600:
         ap.error(f"--duration must be in (0, 600] s, got {a.duration:g}")
 
