@@ -49,7 +49,11 @@ MIN_DISTANCE = 1e-9  # m: nearer than this the fish sits on path(t) and steers a
 # tuned on the MuJoCo plant). All are rough static/rate gains, per unit command.
 # Calibrated on the MuJoCo fish with added mass and the default gait (docs/decisions.md):
 _G_SPEED = 0.18  # (m/s) per unit amplitude scale: 0.184 m/s at scale 1, 0.099 at 0.55, 0.36 at 2
-_G_YAW = 1.52  # (rad/s) per rad of bias: +-15 deg of bias turns the fish at 22.9 deg/s (0.164 m/s)
+# (rad/s) per rad of bias the yaw PI is designed for. Measured plant: 1.52 (+-15 deg of bias turns the fish at
+# 22.9 deg/s, 0.164 m/s). Calibrated on our own user paths: designing for 1.52 or 2.2 made the fish lose a
+# figure-eight and circle (3-D RMSE 0.48 / 0.42 m: the added inertia lags the turn), 2.8 follows it (0.16 m)
+# and settles a 40 deg step in 17 s with 14 % overshoot; the old 3.3 took 32 s.
+_G_YAW = 2.8
 _G_TILT = 30.8  # rad per m of ballast: m_j / (m BG) = 0.008 / (0.0865 * 0.003) (SPEC §1.6, §2)
 
 
