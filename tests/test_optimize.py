@@ -40,8 +40,9 @@ def _inside(c: dict) -> bool:
     lo_f, hi_f = opt.FREQUENCY_HZ
     lo_a, hi_a = opt.AMPLITUDE_DEG
     lo_d, hi_d = opt.PHASE_LAG_DEG
+    lo_j, hi_j = opt.JOINT2_LEAD_DEG
     return (lo_f <= c["frequency_Hz"] <= hi_f and all(lo_a <= a <= hi_a for a in c["amplitudes_deg"])
-            and lo_d <= c["phase_lag_deg"] <= hi_d)
+            and lo_d <= c["phase_lag_deg"] <= hi_d and lo_j <= c["joint2_lead_deg"] <= hi_j)
 
 
 def test_improves_on_baseline_within_every_constraint(speed_run):
@@ -120,6 +121,7 @@ def test_design_variables_stay_inside_the_link_fit_bounds():
     assert base.link_lengths_m == DEFAULT.geometry.link_lengths
     back = p.decode(p.encode(base))
     assert back.frequency_Hz == pytest.approx(base.frequency_Hz) and back.phase_lag_deg == pytest.approx(base.phase_lag_deg)
+    assert back.joint2_lead_deg == pytest.approx(base.joint2_lead_deg) == DEFAULT.gait.joint2_lead_deg
     assert np.allclose(back.amplitudes_deg, base.amplitudes_deg) and np.allclose(back.link_lengths_m, base.link_lengths_m)
     assert "--link-lengths" in p.decode(np.full(p.dim, 0.3)).swim_command(2.0)
 

@@ -46,7 +46,7 @@ JSON keys (``--json``):
     the value), unit, target_speed_mps (null for speed), constraints (the
     boxes and limits above), baseline_value, baseline (its variables, value,
     feasible and metrics), best ({frequency_Hz, amplitudes_deg [3],
-    phase_lag_deg, link_lengths_m [5], value, evaluation (0: the baseline,
+    phase_lag_deg, joint2_lead_deg, link_lengths_m [5], value, evaluation (0: the baseline,
     when no candidate beat it), the swim's metrics:
     surge_speed_mps, cost_of_transport, head_yaw_rms_deg, max_abs_roll_deg,
     max_abs_pitch_deg, max_abs_joint_deg, strouhal, tail_amplitude_m,
@@ -81,7 +81,8 @@ OBJECTIVES = {
 }
 FREQUENCY_HZ = (1.5, 3.5)
 AMPLITUDE_DEG = (0.0, 35.0)  # joints <= 35 deg (commanded servo amplitude)
-PHASE_LAG_DEG = (0.0, 120.0)
+PHASE_LAG_DEG = (0.0, 180.0)
+JOINT2_LEAD_DEG = (-90.0, 90.0)  # joint 2's phase lead over the wave (params.Gait.joint2_lead_deg)
 LINK_MIN_FRACTION = 0.02  # smallest tail link / tail length, as in kinematics.fit_link_lengths
 SIGMA0 = 0.25  # CMA-ES initial step, in units of each variable's box width
 METRICS = ("surge_speed_mps", "cost_of_transport", "head_yaw_rms_deg", "max_abs_roll_deg", "max_abs_pitch_deg",
@@ -91,22 +92,31 @@ LARGE_VIOLATION = 1e6  # a swim that diverged or could not be built
 
 @dataclass(frozen=True)
 class Candidate:
-    """One design: frequency (Hz), servo amplitudes (deg), phase lag (deg), link lengths l_1..l_5 (m)."""
+    """One design: frequency (Hz), servo amplitudes (deg), phase lag and joint 2's lead (deg), link lengths l_1..l_5 (m)."""
 
     frequency_Hz: float
     amplitudes_deg: tuple[float, float, float]
     phase_lag_deg: float
     link_lengths_m: tuple[float, ...]
+    joint2_lead_deg: float = 0.0
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Candidate":
+        """The candidate of an :meth:`as_dict` (a JSON ``best`` or history entry)."""
+        return cls(d["frequency_Hz"], tuple(d["amplitudes_deg"]), d["phase_lag_deg"], tuple(d["link_lengths_m"]),
+                   d.get("joint2_lead_deg", 0.0))
 
     def as_dict(self) -> dict:
         return {"frequency_Hz": self.frequency_Hz, "amplitudes_deg": list(self.amplitudes_deg),
-                "phase_lag_deg": self.phase_lag_deg, "link_lengths_m": list(self.link_lengths_m)}
+                "phase_lag_deg": self.phase_lag_deg, "joint2_lead_deg": self.joint2_lead_deg,
+                "link_lengths_m": list(self.link_lengths_m)}
 
     def swim_command(self, duration: float) -> str:
         """The ``robofish swim`` line that re-simulates this design."""
         cmd = (f"robofish swim --frequency {self.frequency_Hz:.17g} "
                f"--amplitudes {','.join(f'{a:.17g}' for a in self.amplitudes_deg)} "
-               f"--phase-lag {self.phase_lag_deg:.17g} --duration {duration:g}")
+               f"--phase-lag {self.phase_lag_deg:.17g} --joint2-lead {self.joint2_lead_deg:.17g} "
+               f"--duration {duration:g}")
         from ..params import DEFAULT
 
         if tuple(self.link_lengths_m) != tuple(DEFAULT.geometry.link_lengths):
@@ -146,7 +156,7 @@ class Problem:
 
     @property
     def dim(self) -> int:
-        return 5 + (3 if self.design else 0)
+        return 6 + (3 if self.design else 0)
 
     def decode(self, u) -> Candidate:
         """The candidate at unit-cube point u (dim,), every coordinate clipped to [0, 1]."""
@@ -160,10 +170,10 @@ class Problem:
         lengths = tuple(self.params.geometry.link_lengths)
         if self.design:
             wave = kin.CARP_WAVE
-            tail = wave.tail_length * kin.fractions_from_unit(u[5:8], min_fraction=LINK_MIN_FRACTION)
+            tail = wave.tail_length * kin.fractions_from_unit(u[6:9], min_fraction=LINK_MIN_FRACTION)
             lengths = (wave.x_start,) + tuple(float(v) for v in tail)
         return Candidate(scale(u[0], FREQUENCY_HZ), tuple(scale(v, AMPLITUDE_DEG) for v in u[1:4]),
-                         scale(u[4], PHASE_LAG_DEG), lengths)
+                         scale(u[4], PHASE_LAG_DEG), lengths, scale(u[5], JOINT2_LEAD_DEG))
 
     def encode(self, c: Candidate) -> np.ndarray:
         """Inverse of :meth:`decode` (values outside a box land on its edge)."""
@@ -174,6 +184,7 @@ class Problem:
 
         u = [unit(c.frequency_Hz, FREQUENCY_HZ)] + [unit(a, AMPLITUDE_DEG) for a in c.amplitudes_deg]
         u.append(unit(c.phase_lag_deg, PHASE_LAG_DEG))
+        u.append(unit(c.joint2_lead_deg, JOINT2_LEAD_DEG))
         if self.design:
             tail = np.asarray(c.link_lengths_m[1:]) / kin.CARP_WAVE.tail_length
             u.extend(kin.unit_from_fractions(tail, min_fraction=LINK_MIN_FRACTION))
@@ -182,7 +193,7 @@ class Problem:
     def fish(self, c: Candidate):
         """The FishParams that swim candidate c."""
         return self.params.replace(gait__frequency=c.frequency_Hz, gait__amplitudes_deg=c.amplitudes_deg,
-                                   gait__phase_lag=math.radians(c.phase_lag_deg),
+                                   gait__phase_lag=math.radians(c.phase_lag_deg), gait__joint2_lead_deg=c.joint2_lead_deg,
                                    geometry__link_lengths=c.link_lengths_m)
 
     def baseline(self) -> Candidate:
@@ -193,7 +204,8 @@ class Problem:
             return float(min(box[1], max(box[0], v)))
 
         return Candidate(clip(g.frequency, FREQUENCY_HZ), tuple(clip(a, AMPLITUDE_DEG) for a in g.amplitudes_deg),
-                         clip(math.degrees(g.phase_lag), PHASE_LAG_DEG), tuple(self.params.geometry.link_lengths))
+                         clip(math.degrees(g.phase_lag), PHASE_LAG_DEG), tuple(self.params.geometry.link_lengths),
+                         clip(g.joint2_lead_deg, JOINT2_LEAD_DEG))
 
     def value(self, summary: dict) -> float:
         """The objective's value of a swim (its unit), NaN if the swim failed."""
@@ -212,7 +224,7 @@ class Problem:
 
     def constraints(self) -> dict:
         out = {"frequency_Hz": list(FREQUENCY_HZ), "amplitudes_deg": list(AMPLITUDE_DEG),
-               "phase_lag_deg": list(PHASE_LAG_DEG), "max_abs_roll_deg": self.max_roll_deg,
+               "phase_lag_deg": list(PHASE_LAG_DEG), "joint2_lead_deg": list(JOINT2_LEAD_DEG), "max_abs_roll_deg": self.max_roll_deg,
                "max_abs_pitch_deg": self.max_pitch_deg}
         if OBJECTIVES[self.objective][3]:
             out["min_surge_speed_mps"] = self.target_speed_mps
@@ -328,7 +340,7 @@ def resimulate(problem: Problem, best: dict, duration: float):
     """
     from .. import batch, swim
 
-    c = Candidate(best["frequency_Hz"], tuple(best["amplitudes_deg"]), best["phase_lag_deg"], tuple(best["link_lengths_m"]))
+    c = Candidate.from_dict(best)
     traj = swim.simulate(problem.fish(c), gait="forward", duration=duration)
     s = traj.summary()
     s["head_yaw_rms_deg"] = batch.head_yaw_rms_deg(traj)
@@ -354,7 +366,7 @@ def design_map(problem: Problem, best: dict, backend, *, shape: tuple[int, int],
     from . import sweep
 
     nf, na = shape
-    c = Candidate(best["frequency_Hz"], tuple(best["amplitudes_deg"]), best["phase_lag_deg"], tuple(best["link_lengths_m"]))
+    c = Candidate.from_dict(best)
     top = min(5.0, AMPLITUDE_DEG[1] / max(max(c.amplitudes_deg), 1e-9))  # 5: the largest scale a gait takes
     points = sweep.plan(problem.fish(c), frequencies=list(np.linspace(*FREQUENCY_HZ, nf)),
                         amplitude_scales=list(np.linspace(min(0.25, top), top, na)))

@@ -66,7 +66,9 @@ def register(sub) -> None:
     p.add_argument("--amplitudes", type=_float_tuple("--amplitudes", 3, 0.0, 45.0, "deg"), default=None, metavar="A2,A3,A4",
                    help="servo amplitudes Theta_2,Theta_3,Theta_4 in deg (default 3,8,24)")
     p.add_argument("--phase-lag", type=ranged_float("--phase-lag", -180.0, 180.0, unit="deg"), default=None, metavar="DEG",
-                   help="phase lag Delta between successive servo joints in deg (default 45)")
+                   help="phase lag Delta between successive servo joints in deg (default 122)")
+    p.add_argument("--joint2-lead", type=ranged_float("--joint2-lead", -180.0, 180.0, unit="deg"), default=None,
+                   metavar="DEG", help="phase lead of joint 2 over the travelling wave in deg (default -46)")
     p.add_argument("--link-lengths", type=_float_tuple("--link-lengths", 5, 0.0, 1.0, "m"), default=None,
                    metavar="L1,...,L5", help="link lengths l_1..l_5 in m (default 0.044,0.043,0.040,0.010,0.063)")
     p.add_argument("--inflow", choices=("relative", "fixed"), default=None,
@@ -89,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
         kw["gait__amplitudes_deg"] = args.amplitudes
     if args.phase_lag is not None:
         kw["gait__phase_lag"] = math.radians(args.phase_lag)
+    if args.joint2_lead is not None:
+        kw["gait__joint2_lead_deg"] = args.joint2_lead
     if args.link_lengths is not None:
         kw["geometry__link_lengths"] = args.link_lengths
     if args.inflow is not None:
