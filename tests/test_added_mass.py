@@ -274,41 +274,43 @@ def test_default_gait_is_calibrated_and_steady_headed():
     assert s["limiter_active_fraction"] == 0.0
 
 
+@pytest.fixture(scope="module")
+def p2_20s():
+    """20 s of P2 in closed loop at the default 1 ms (one run shared by the tests below)."""
+    from robofish_mj import closedloop
+
+    return closedloop.run_track("p2", duration=20.0).summary()
+
+
 @pytest.mark.slow
-def test_limiter_inactive_in_the_closed_loop():
+def test_limiter_inactive_in_the_closed_loop(p2_20s):
     """The fin-force stability limiter shapes nothing: inactive in >= 99 % of the callback's evaluations."""
     from robofish_mj import closedloop
 
-    for path in ("p1", "p2"):
-        assert closedloop.run_track(path, duration=20.0).summary()["limiter_active_fraction"] <= 0.01
+    assert p2_20s["limiter_active_fraction"] <= 0.01
+    assert closedloop.run_track("p1", duration=20.0).summary()["limiter_active_fraction"] <= 0.01
     assert closedloop.run_step_test("speed", 0.4, duration=20.0).summary()["limiter_active_fraction"] <= 0.01
 
 
 @pytest.mark.slow
-def test_p2_converged_in_time_step():
+def test_p2_converged_in_time_step(p2_20s):
     """P2 closed loop, 20 s, dt = 1 ms against 0.25 ms: speed within 2 %, head yaw amplitude within 10 %."""
     from robofish_mj import closedloop
 
-    coarse = closedloop.run_track("p2", duration=20.0).summary()
     fine = closedloop.run_track("p2", duration=20.0, params=DEFAULT.replace(timestep=0.00025)).summary()
-    assert coarse["mean_speed_mps"] == pytest.approx(fine["mean_speed_mps"], rel=0.02)
-    assert coarse["head_yaw_amplitude_deg"] == pytest.approx(fine["head_yaw_amplitude_deg"], rel=0.10)
+    assert p2_20s["mean_speed_mps"] == pytest.approx(fine["mean_speed_mps"], rel=0.02)
+    assert p2_20s["head_yaw_amplitude_deg"] == pytest.approx(fine["head_yaw_amplitude_deg"], rel=0.10)
 
 
 @pytest.mark.slow
-def test_p2_recoil_targets():
+def test_p2_recoil_targets(p2_20s):
     """20 s of P2 (0.40 m/s, speed by amplitude at 2.857 Hz): head yaw <= 8 deg and snout <= 0.03 BL."""
-    from robofish_mj import closedloop
-
-    s = closedloop.run_track("p2", duration=20.0).summary()
-    assert s["head_yaw_amplitude_deg"] <= 8.0
-    assert s["snout_amplitude_bl"] <= 0.03
+    assert p2_20s["head_yaw_amplitude_deg"] <= 8.0
+    assert p2_20s["snout_amplitude_bl"] <= 0.03
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(reason="measured 0.101 at 0.405 m/s: speed by amplitude alone ripples the surge just past 10 % on "
                           "P2; driving speed by tail-beat frequency is the way out (not done yet)", strict=False)
-def test_p2_surge_ripple_target():
-    from robofish_mj import closedloop
-
-    assert closedloop.run_track("p2", duration=20.0).summary()["surge_ripple"] <= 0.10
+def test_p2_surge_ripple_target(p2_20s):
+    assert p2_20s["surge_ripple"] <= 0.10
