@@ -44,7 +44,7 @@ import numpy as np
 from . import hydro, native_control, native_loop
 from . import model as fishmodel
 from .control import metrics
-from .control.autopilot import Autopilot, AutopilotConfig, Command, Measurement
+from .control.autopilot import Autopilot, AutopilotConfig, Command, Measurement, yaw_gains
 from .control.core import remainder_2pi, ring_mean, ring_push, unwrap_turns
 from .control.paths import Path, get_path
 from .model import NED_FLIP
@@ -64,6 +64,10 @@ TILT_STEP_SPEED = {"pitch": 0.2, "roll": 0.1}
 ANGLE_BAND_FLOOR_DEG = 0.5  # deg, smallest settling half-band for the angle channels
 TRACK_LOOKAHEAD = 2.25  # s, heading / pitch look-ahead used by run_track when no config is given (see run_track)
 TRACK_ZETA = 3.0  # 1/s, along-track speed gain used by run_track when no config is given (see run_track)
+# Yaw loop of path tracking (calibrated on our own user paths): omega_n 0.52 rad/s, zeta 0.33. The set-point
+# design (0.6 rad/s, 0.7) made the fish lose a figure-eight and circle (3-D RMSE 0.47 m; 0.5 / 0.55: 0.54 m):
+# the guidance's look-ahead point and the heavier, lagging turn leave less phase margin than a step does.
+TRACK_YAW_WN, TRACK_YAW_ZETA = 0.52, 0.33
 BALLAST_RATE = 0.02  # m/s, SPEC §1.6
 BEAT_WINDOW = 0.35  # s, one tail beat at 2.857 Hz (D10)
 
@@ -745,7 +749,8 @@ class TrackResult:
 
 def track_config(base: AutopilotConfig | None = None) -> AutopilotConfig:
     """The guidance variant run_track uses by default: ``base`` (default AutopilotConfig()) with
-    lookahead_time = TRACK_LOOKAHEAD, speed_law = "along_track", zeta = TRACK_ZETA.
+    lookahead_time = TRACK_LOOKAHEAD, speed_law = "along_track", zeta = TRACK_ZETA and the tracking
+    yaw loop (TRACK_YAW_WN, TRACK_YAW_ZETA).
 
     Measured on the MuJoCo plant (3-D RMSE P1 / P2): the paper's law (Eq. 23 at path(t),
     v_ref = 4 |Delta|) pursued a point ~0.1 m ahead, a lateral gain above the yaw loop's bandwidth,
@@ -758,7 +763,7 @@ def track_config(base: AutopilotConfig | None = None) -> AutopilotConfig:
     Look-ahead 1.5 / 2.0 / 2.25 / 2.5 / 3.0 s (zeta 3): P1 y 0.17 / 0.132 / 0.126 / 0.126 / 0.138 m.
     """
     return replace(base or AutopilotConfig(), lookahead_time=TRACK_LOOKAHEAD, speed_law="along_track",
-                   zeta=TRACK_ZETA)
+                   zeta=TRACK_ZETA, yaw=yaw_gains(TRACK_YAW_WN, TRACK_YAW_ZETA))
 
 
 def run_track(path, *, duration: float | None = None, params: FishParams | None = None,

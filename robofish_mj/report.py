@@ -390,7 +390,7 @@ def report_markdown(results: dict) -> str:
         "2 % band was not kept to the end of the run: with the water's added mass in the model, 20° of roll needs "
         "the roll ballast at its 12 mm stroke, and the swimming fish pitches nose-up (the beating tail's axial "
         "added-mass reaction acts 3 mm above the CG), so the pitch ballast holds ~10 mm against a disturbance "
-        "that changes with speed. Both reach their set point within 1-3 s and hold it within 1.5° "
+        "that changes with speed. Both reach their set point within 1-3 s and hold it within 1.5-2° "
         "(tests/test_closedloop.py); no gain tried kept the 2 % band (docs/decisions.md).",
         "",
         "Stairs (the paper's levels are garbled; D16: 2-s levels, roll −20° → 0° → +20° and pitch +20° → 0° → +20°, "

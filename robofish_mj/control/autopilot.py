@@ -38,7 +38,7 @@ from .guidance import tangent_angles
 from .paths import Path, get_path
 from .rlc import ReachingLawController, RLCGains, RLCState
 
-__all__ = ["CHANNELS", "SPEED_LAWS", "AutopilotConfig", "Measurement", "Command", "References", "Autopilot"]
+__all__ = ["CHANNELS", "SPEED_LAWS", "yaw_gains", "AutopilotConfig", "Measurement", "Command", "References", "Autopilot"]
 
 CHANNELS = ("speed", "yaw", "pitch", "roll")
 SPEED_LAWS = ("paper", "along_track")  # AutopilotConfig.speed_law
@@ -49,11 +49,7 @@ MIN_DISTANCE = 1e-9  # m: nearer than this the fish sits on path(t) and steers a
 # tuned on the MuJoCo plant). All are rough static/rate gains, per unit command.
 # Calibrated on the MuJoCo fish with added mass and the default gait (docs/decisions.md):
 _G_SPEED = 0.18  # (m/s) per unit amplitude scale: 0.184 m/s at scale 1, 0.099 at 0.55, 0.36 at 2
-# (rad/s) per rad of bias the yaw PI is designed for. Measured plant: 1.52 (+-15 deg of bias turns the fish at
-# 22.9 deg/s, 0.164 m/s). Calibrated on our own user paths: designing for 1.52 or 2.2 made the fish lose a
-# figure-eight and circle (3-D RMSE 0.48 / 0.42 m: the added inertia lags the turn), 2.8 follows it (0.16 m)
-# and settles a 40 deg step in 17 s with 14 % overshoot; the old 3.3 took 32 s.
-_G_YAW = 2.8
+_G_YAW = 1.52  # (rad/s) per rad of bias: +-15 deg of bias turns the fish at 22.9 deg/s (0.164 m/s)
 _G_TILT = 30.8  # rad per m of ballast: m_j / (m BG) = 0.008 / (0.0865 * 0.003) (SPEC §1.6, §2)
 
 
@@ -65,10 +61,13 @@ def _speed_gains() -> RLCGains:
     return RLCGains.from_pi(kp=ki / 1.5, ki=ki, u_min=0.0, u_max=2.5, u0=1.0)
 
 
-def _yaw_gains() -> RLCGains:
-    # SPEC §2 yaw loop: PI on an integrating plant psi_dot = G beta; closed loop
-    # s^2 + G K_p s + G K_i: zeta_cl = 0.45, omega_n = 0.7 rad/s.
-    wn, zeta = 0.7, 0.45
+def yaw_gains(wn: float = 0.6, zeta: float = 0.7) -> RLCGains:
+    """The yaw channel: a PI on the integrating plant psi_dot = G beta, closed loop s^2 + G K_p s + G K_i
+    with natural frequency ``wn`` (rad/s) and damping ``zeta`` (-), G = _G_YAW (calibrated).
+
+    Defaults calibrated on the fish with added mass for set-point steps (Table 1): 3-5 % overshoot,
+    6-11 s settling. The starting values (0.7 rad/s, 0.45) overshot 7 %; tracking uses its own
+    (closedloop.track_config)."""
     lim = math.radians(20.0)
     return RLCGains.from_pi(kp=2 * zeta * wn / _G_YAW, ki=wn**2 / _G_YAW, u_min=-lim, u_max=lim, wrap_error=True)
 
@@ -113,7 +112,7 @@ class AutopilotConfig:
     # v -> amplitude scale (-), [0, 2.5], u0 = 1 (the calibrated gait). D10.
     speed: RLCGains = field(default_factory=_speed_gains)
     # psi -> beta_turn (rad), +-20 deg, error wrapped. D10, D12.
-    yaw: RLCGains = field(default_factory=_yaw_gains)
+    yaw: RLCGains = field(default_factory=yaw_gains)
     # theta -> Delta l_x (m), +-0.015, direction -1 (forward ballast = nose down). D10, §1.6.
     pitch: RLCGains = field(default_factory=_pitch_gains)
     # phi -> Delta l_y (m), +-0.012, direction +1. D10, §1.6.
