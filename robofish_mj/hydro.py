@@ -50,7 +50,7 @@ def ellipsoid_added_mass(semi_axes, *, rho: float) -> tuple[np.ndarray, np.ndarr
     Returns:
         (mass, inertia): (3,) in kg and (3,) in kg m^2, along / about the ellipsoid's axes.
     """
-    from scipy.integrate import quad
+    from scipy.special import elliprd
 
     a = np.asarray(semi_axes, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
@@ -59,10 +59,9 @@ def ellipsoid_added_mass(semi_axes, *, rho: float) -> tuple[np.ndarray, np.ndarr
     prod = float(np.prod(a))
 
     def alpha(i: int) -> float:
-        def integrand(lam: float) -> float:
-            return 1.0 / ((sq[i] + lam) * math.sqrt((sq[0] + lam) * (sq[1] + lam) * (sq[2] + lam)))
-
-        return prod * quad(integrand, 0.0, math.inf, epsabs=0.0, epsrel=1e-11, limit=200)[0]
+        # the integral is (2/3) R_D(a_j^2, a_k^2, a_i^2), Carlson's symmetric elliptic integral
+        j, k = (i + 1) % 3, (i + 2) % 3
+        return prod * 2.0 / 3.0 * float(elliprd(sq[j], sq[k], sq[i]))
 
     al = np.array([alpha(i) for i in range(3)])
     volume = 4.0 / 3.0 * math.pi * prod
