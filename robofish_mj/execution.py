@@ -228,15 +228,46 @@ class RayBackend(_Closing):
         self._started = False
 
 
-def _warp_backend(**options) -> Backend:
-    """``warp``: every job a world of one MuJoCo Warp batch, on CUDA or Warp's CPU device
-    (``robofish_mj.warp.backend.WarpBackend``; needs ``pip install 'robofish-mj[gpu]'``)."""
-    from .warp.backend import WarpBackend
+class WarpBackend(_Closing):
+    """``warp``: all jobs of a ``run`` as worlds of MuJoCo Warp batches (:func:`robofish_mj.warp.batch.simulate`).
 
-    return WarpBackend(**options)
+    One device (``workers`` = 1): ``cuda`` when Warp finds a GPU, else Warp's ``cpu``
+    device. Same contract and same summaries as the other backends (:func:`evaluate`).
+
+    Args:
+        device: Warp device ("cuda", "cuda:N", "cpu"; default: cuda if present, else cpu).
+
+    Raises:
+        ImportError: mujoco-warp or warp-lang is missing (the message names ``pip install 'robofish-mj[gpu]'``).
+    """
+
+    name = "warp"
+    workers = 1
+
+    def __init__(self, *, device: str | None = None):
+        from .warp import require
+
+        require()
+        import warp as wp
+
+        # Warp's banner and kernel-load lines would mix into the command's stdout (--json)
+        wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+        from .warp.batch import default_device, simulate
+
+        self.device = device or default_device()
+        self._simulate = functools.partial(simulate, device=self.device)
+
+    def run(self, jobs, *, duration, record_every=5, progress=None):
+        out = evaluate(jobs, duration=duration, record_every=record_every, simulate=self._simulate)
+        if progress is not None:
+            progress(len(out))
+        return out
+
+    def close(self) -> None:
+        pass
 
 
-BACKENDS: dict[str, Callable[..., Backend]] = {"local": LocalBackend, "ray": RayBackend, "warp": _warp_backend}
+BACKENDS: dict[str, Callable[..., Backend]] = {"local": LocalBackend, "ray": RayBackend, "warp": WarpBackend}
 
 
 def register(name: str, factory: Callable[..., Backend]) -> None:
