@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from robofish_mj import closedloop
-from robofish_mj.control import paths
+from robofish_mj import experiments
+from robofish_mj.control import paths, tracking
 from robofish_mj.control.autopilot import yaw_gains
 
 DURATION_S = 40.0
@@ -65,7 +65,7 @@ def family() -> list[paths.Path]:
 
 def config(lookahead_s: float, yaw_wn: float, yaw_zeta: float, feedforward: float, lead_s: float):
     """track_config() with these guidance settings."""
-    return dataclasses.replace(closedloop.track_config(), lookahead_time=lookahead_s, yaw=yaw_gains(yaw_wn, yaw_zeta),
+    return dataclasses.replace(tracking.track_config(), lookahead_time=lookahead_s, yaw=yaw_gains(yaw_wn, yaw_zeta),
                                turn_feedforward=feedforward, feedforward_lead_s=lead_s)
 
 
@@ -86,13 +86,13 @@ def main() -> None:
     print("paths:", "; ".join(p.name for p in fam))
     for row in grid:
         cfg = config(*row)
-        runs = [closedloop.run_track(p, config=cfg) for p in fam]
+        runs = [experiments.run_track(p, config=cfg) for p in fam]
         e = [r.rmse_3d_m for r in runs]
         jmax = max(r.physics["max_abs_joint_deg"] for r in runs)
         line = f"{row} mean 3-D {np.mean(e):.4f} m | " + " ".join(f"{x:.3f}" for x in e) + f" | joints <= {jmax:.1f} deg"
         if args.held_out:
             for name in ("p1", "p2"):
-                r = closedloop.run_track(name, config=cfg)
+                r = experiments.run_track(name, config=cfg)
                 line += f" | {name} y {r.rmse_m[1]:.4f} 3-D {r.rmse_3d_m:.4f} m"
         print(line, flush=True)
 

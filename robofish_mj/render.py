@@ -538,7 +538,7 @@ def render_track(
     progress: Callable[[float], None] | None = None,
     show_hydro: bool = False,
 ) -> dict:
-    """Track a path closed loop (``robofish_mj.closedloop.run_track``) and write an mp4 of it.
+    """Track a path closed loop (``robofish_mj.experiments.run_track``) and write an mp4 of it.
 
     One run: the video writer drives the closed loop's stepping, so the video
     shows exactly the tracking whose RMSE is returned. The reference path is
@@ -553,7 +553,7 @@ def render_track(
     Returns:
         {"path": str, "frames": int, "duration_s": float, "fps": float, "track": TrackResult}.
     """
-    from .closedloop import run_track
+    from .experiments import run_track
     from .control.paths import get_path
 
     pth = get_path(path)

@@ -64,7 +64,7 @@ class Plan:
     @property
     def speeds(self) -> tuple:
         """Table 1's speed set points (m/s); each step starts from the one before it in
-        closedloop.TABLE1_SPEED_CHAIN (0 -> 0.1 -> 0.2 -> 0.3 -> 0.4), quick or not."""
+        experiments.TABLE1_SPEED_CHAIN (0 -> 0.1 -> 0.2 -> 0.3 -> 0.4), quick or not."""
         return (0.1, 0.4) if self.quick else (0.1, 0.2, 0.3, 0.4)
 
     @property
@@ -107,7 +107,8 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
     With ``video_dir``, the P1 and P2 tracking runs are rendered as they run
     (``video_dir/p1.mp4``, ``p2.mp4``): the videos show the runs of Table 3.
     """
-    from . import closedloop, swim
+    from . import experiments, swim
+    from .control import tracking
     from .params import DEFAULT
 
     p = params or DEFAULT
@@ -135,7 +136,7 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
     steps = {"speed": [], "yaw": []}
     for channel, values in (("speed", plan.speeds), ("yaw", plan.yaws)):
         for v in values:
-            r = closedloop.run_step_test(channel, float(v), duration=plan.step_s,
+            r = experiments.run_step_test(channel, float(v), duration=plan.step_s,
                                          progress=prog(f"Table 1: {channel} step to {v:g}", plan.step_s))
             steps[channel].append(r)
     series["table1"] = steps
@@ -148,15 +149,15 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
     for channel, v in (("roll", 20.0), ("pitch", -15.0)):
         for ideal in (False, True):
             key = f"{channel}{'_ideal' if ideal else ''}"
-            tilt[key] = closedloop.run_step_test(channel, v, duration=plan.tilt_s, ideal_ballast=ideal,
+            tilt[key] = experiments.run_step_test(channel, v, duration=plan.tilt_s, ideal_ballast=ideal,
                                                  progress=prog(f"Table 2: {key} step to {v:g} deg", plan.tilt_s))
     together = {}
     for ideal in (False, True):
         key = "ideal" if ideal else "rate_limited"
-        together[key] = closedloop.run_tilt_step(
+        together[key] = experiments.run_tilt_step(
             20.0, -15.0, duration=plan.tilt_s, ideal_ballast=ideal,
             progress=prog(f"Table 2: roll 20 and pitch -15 deg together ({key.replace('_', '-')})", plan.tilt_s))
-    stairs = closedloop.run_stairs(progress=prog("Table 2: roll and pitch stairs", 6.0))
+    stairs = experiments.run_stairs(progress=prog("Table 2: roll and pitch stairs", 6.0))
     series["table2"] = tilt
     series["table2_together"] = together
     series["stairs"] = stairs
@@ -173,24 +174,24 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
         label_s = dur if dur is not None else {"p1": 60.0, "p2": 64.0}[name]
         cb = prog(f"Table 3: tracking {name.upper()}, our guidance{' (and video)' if video_dir else ''}", label_s)
         if video_dir is None:
-            tracks[name] = closedloop.run_track(name, duration=dur, progress=cb)
+            tracks[name] = experiments.run_track(name, duration=dur, progress=cb)
         else:
             from . import render
 
             tracks[name] = render.render_track(name, Path(video_dir) / f"{name}.mp4", duration=dur, progress=cb)["track"]
-        paper_law[name] = closedloop.run_track(
+        paper_law[name] = experiments.run_track(
             name, duration=dur, guidance="paper",
             progress=prog(f"Table 3: tracking {name.upper()}, the paper's Eq. 23 law", label_s))
     series["table3"] = tracks
     series["table3_paper_law"] = paper_law
     results["table3"] = {k: r.summary() for k, r in tracks.items()}
     results["table3_paper_law"] = {k: r.summary() for k, r in paper_law.items()}
-    ours, eq23 = closedloop.guidance_config("ours"), closedloop.guidance_config("paper")
+    ours, eq23 = tracking.guidance_config("ours"), tracking.guidance_config("paper")
     results["table3_guidance"] = {
         label: {"lookahead_time_s": cfg.lookahead_time, "speed_law": cfg.speed_law, "zeta_per_s": cfg.zeta,
                 "yaw_kp": cfg.yaw.kp, "yaw_ki": cfg.yaw.ki}
         for label, cfg in (("ours", ours), ("paper", eq23))}
-    results["table3_guidance"]["ours"].update(yaw_wn_rad_s=closedloop.TRACK_YAW_WN, yaw_zeta=closedloop.TRACK_YAW_ZETA)
+    results["table3_guidance"]["ours"].update(yaw_wn_rad_s=tracking.TRACK_YAW_WN, yaw_zeta=tracking.TRACK_YAW_ZETA)
     results["wall_time_s"] = time.perf_counter() - wall0
     return results, series
 
@@ -389,7 +390,7 @@ def report_markdown(results: dict) -> str:
         "## Table 1: step responses",
         "",
         "Signals are one-beat means (the mean over one tail beat of the commanded frequency, "
-        "`closedloop.beat_mean`); settling = staying within 2 % of the step to the end of the run (for angles "
+        "`experiments.beat_mean`); settling = staying within 2 % of the step to the end of the run (for angles "
         "at least 0.5°); \"reached\" = first reaching the set point.",
         "",
         "| channel | set point | starting state | overshoot, paper | overshoot, ours | settling, paper | settling, ours | reached, ours | largest error after 20 s, ours |",

@@ -18,7 +18,7 @@ import robofish_mj.render as render  # noqa: I001  (sets MUJOCO_GL before mujoco
 
 import numpy as np
 
-from robofish_mj.closedloop import run_track
+from robofish_mj.experiments import run_track
 from robofish_mj.control.paths import get_path
 from robofish_mj.outputs import write_atomic
 from robofish_mj.swim import FishState

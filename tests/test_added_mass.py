@@ -277,27 +277,27 @@ def test_default_gait_is_calibrated_and_steady_headed():
 @pytest.fixture(scope="module")
 def p2_20s():
     """20 s of P2 in closed loop at the default 1 ms (one run shared by the tests below)."""
-    from robofish_mj import closedloop
+    from robofish_mj import experiments
 
-    return closedloop.run_track("p2", duration=20.0).summary()
+    return experiments.run_track("p2", duration=20.0).summary()
 
 
 @pytest.mark.slow
 def test_limiter_inactive_in_the_closed_loop(p2_20s):
     """The fin-force stability limiter shapes nothing: inactive in >= 99 % of the callback's evaluations."""
-    from robofish_mj import closedloop
+    from robofish_mj import experiments
 
     assert p2_20s["limiter_active_fraction"] <= 0.01
-    assert closedloop.run_track("p1", duration=20.0).summary()["limiter_active_fraction"] <= 0.01
-    assert closedloop.run_step_test("speed", 0.4, duration=20.0).summary()["limiter_active_fraction"] <= 0.01
+    assert experiments.run_track("p1", duration=20.0).summary()["limiter_active_fraction"] <= 0.01
+    assert experiments.run_step_test("speed", 0.4, duration=20.0).summary()["limiter_active_fraction"] <= 0.01
 
 
 @pytest.mark.slow
 def test_p2_converged_in_time_step(p2_20s):
     """P2 closed loop, 20 s, dt = 1 ms against 0.25 ms: speed within 2 %, head yaw amplitude within 10 %."""
-    from robofish_mj import closedloop
+    from robofish_mj import experiments
 
-    fine = closedloop.run_track("p2", duration=20.0, params=DEFAULT.replace(timestep=0.00025)).summary()
+    fine = experiments.run_track("p2", duration=20.0, params=DEFAULT.replace(timestep=0.00025)).summary()
     assert p2_20s["mean_speed_mps"] == pytest.approx(fine["mean_speed_mps"], rel=0.02)
     assert p2_20s["head_yaw_amplitude_deg"] == pytest.approx(fine["head_yaw_amplitude_deg"], rel=0.10)
 

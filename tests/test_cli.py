@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from robofish_mj import cli
@@ -133,3 +134,76 @@ def test_bench_realtime_reports_consistent_numbers():
     if native.available():
         assert rt["physics_factor"] > 0.0
         assert rt["overhead"] == pytest.approx(rt["physics_factor"] / rt["factor"] - 1.0)
+
+
+# --- step and track ---------------------------------------------------------------
+
+def _write_csv(path, t, xyz):
+    lines = ["t,x,y,z"] + [f"{a:.4f},{x:.5f},{y:.5f},{z:.5f}" for a, (x, y, z) in zip(t, xyz)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_cli_step_negative_pitch_json(capsys):
+    assert cli.main(["step", "pitch", "-15", "--duration", "0.5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("setpoint", "overshoot_pct", "settling_time_s", "settling_band_pct", "steady_state_error",
+                "sim_time_s", "wall_time_s"):
+        assert key in out
+    assert out["setpoint"] == -15.0
+
+
+@pytest.mark.parametrize("argv", [["step", "pitch", "-60"], ["step", "speed", "0.5"], ["step", "yaw", "abc"],
+                                  ["step", "speed", "-0.1"]])
+def test_cli_step_bad_value(argv, capsys):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "error" in err
+
+
+def test_cli_track_missing_and_malformed(tmp_path, capsys):
+    assert cli.main(["track", str(tmp_path / "nope.csv")]) == 2
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x,y\n0,0,0\n1,1,1\n")
+    assert cli.main(["track", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all("error" in e for e in err)
+
+
+def test_cli_track_json(tmp_path, capsys):
+    t = np.arange(0.0, 2.0 + 1e-9, 0.1)
+    csv = _write_csv(tmp_path / "line.csv", t, np.c_[0.2 * t, 0 * t, 0 * t])
+    assert cli.main(["track", str(csv), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("rmse_m", "rmse_3d_m", "mean_speed_mps", "duration_s", "sim_time_s", "wall_time_s"):
+        assert key in out
+    assert len(out["rmse_m"]) == 3
+
+
+def test_cli_track_guidance_paper_differs_from_ours(capsys):
+    """--guidance paper runs the paper's Eq. 23 as it is (AutopilotConfig()); 3 s of P2 already tell them apart:
+    started on path(t), where v_ref = 4 |Delta| ~ 0, the fish slows and the pursued point swings its heading
+    (measured 3-D RMSE 0.55 m against our guidance's 0.017 m)."""
+    out = {}
+    for g in ("ours", "paper"):
+        assert cli.main(["track", "p2", "--duration", "3", "--guidance", g, "--json"]) == 0
+        out[g] = json.loads(capsys.readouterr().out)
+        assert out[g]["guidance"] == g
+    assert out["paper"]["rmse_3d_m"] > 5 * out["ours"]["rmse_3d_m"], out
+    assert out["ours"]["rmse_3d_m"] < 0.06
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["track", "p2", "--guidance", "pursuit"], "invalid choice: 'pursuit'"),
+    (["track", "p2", "--guidance", "paper", "--video", "x.mp4"], "--video renders the default guidance only"),
+    (["step", "yaw", "10", "--initial-speed", "0.1"], "--initial-speed applies to speed steps only"),
+    (["step", "speed", "0.2", "--initial-speed", "0.9"], "--initial-speed must be in [0, 0.45] m/s"),
+])
+def test_cli_track_step_options_bad_input(argv, needle, capsys):
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:  # argparse's own errors (an invalid choice, a bad number) exit from parse_args
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and needle in err, err

@@ -1,5 +1,6 @@
 """Tests of the pure control layer: RLC (Eqs. 24-30), guidance (Eq. 23), paths (D13),
-metrics (Eq. 31) and the autopilot on a toy kinematic plant. No mujoco."""
+metrics (Eq. 31), the autopilot on a toy kinematic plant, the attitude filter, the speed map and the
+tracking configurations. No mujoco."""
 
 from __future__ import annotations
 
@@ -572,3 +573,50 @@ def test_turn_feedforward_adds_the_curve_and_keeps_the_yaw_limits():
     ff = Autopilot(replace(AutopilotConfig(), turn_feedforward=0.12))
     ff.follow(circle)
     assert ff.update(0.0, m).turn_bias_rad == pytest.approx(base + 0.12 / R, abs=1e-4)
+
+
+# --- filters, the speed map, the tracking configurations -------------------------------
+
+def test_attitude_filter_means_over_its_windows_and_unwraps_yaw():
+    """Roll raw (0 s window), pitch a 2-sample mean, yaw a 3-sample mean of the unwrapped heading: a mean
+    across +-pi is near pi, not 0, and comes back wrapped to (-pi, pi]."""
+    from robofish_mj.control.filters import AttitudeFilter
+
+    f = AttitudeFilter((0.0, 0.02, 0.03), sample_time=0.01)
+    f.reset(yaw=3.1)
+    out = [f((0.1 * k, 0.2 * k, y)) for k, y in enumerate((3.1, -3.1, 3.1))]
+    assert out[2][0] == pytest.approx(0.2)
+    assert out[2][1] == pytest.approx(0.5 * (0.2 + 0.4))
+    yaw_mean = (3.1 + (2 * math.pi - 3.1) + 3.1) / 3.0
+    assert out[2][2] == pytest.approx(math.remainder(yaw_mean, 2 * math.pi))
+    assert abs(out[2][2]) > 3.0
+    f.reset()
+    assert f((0.0, 0.0, 0.5))[2] == pytest.approx(0.5)  # history forgotten
+
+
+def test_speed_map_is_the_measured_table_interpolated():
+    from robofish_mj.control.speed_map import _DRIVE_TABLE, speed_to_drive
+
+    speeds, drives = _DRIVE_TABLE
+    assert [speed_to_drive(v) for v in speeds] == list(drives)
+    assert np.all(np.diff(speeds) > 0) and np.all(np.diff(drives) > 0)  # one drive per speed
+    assert speed_to_drive(0.5 * (speeds[4] + speeds[5])) == pytest.approx(0.5 * (drives[4] + drives[5]))
+    assert speed_to_drive(1.0) == drives[-1] and speed_to_drive(-0.1) == 0.0  # held at the table's ends
+
+
+def test_tracking_configurations():
+    from dataclasses import replace
+
+    from robofish_mj.control import tracking
+    from robofish_mj.control.autopilot import yaw_gains
+
+    ours = tracking.track_config()
+    assert (ours.lookahead_time, ours.speed_law, ours.zeta) == (tracking.TRACK_LOOKAHEAD, "along_track",
+                                                                tracking.TRACK_ZETA)
+    assert ours.yaw == yaw_gains(tracking.TRACK_YAW_WN, tracking.TRACK_YAW_ZETA)
+    assert tracking.guidance_config("ours") == ours
+    assert tracking.guidance_config("paper") == AutopilotConfig()
+    base = replace(AutopilotConfig(), v_max=0.3)
+    assert tracking.track_config(base).v_max == 0.3
+    with pytest.raises(ValueError, match="guidance must be one of ours, paper; got 'pure'"):
+        tracking.guidance_config("pure")

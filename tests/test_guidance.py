@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from robofish_mj import closedloop
+from robofish_mj import experiments
 
 # The paper's Table 3 (3-D RMSE, m) and the targets: P1's lateral error 0.05 m (the paper's 0.013 m is
 # out of reach of a fish whose joints stay within 35 deg), P2 0.10 m, every axis 0.15 m.
@@ -17,7 +17,7 @@ JOINT_LIMIT_DEG = 35.0
 
 @pytest.fixture(scope="module")
 def tracks():
-    return {name: closedloop.run_track(name) for name in ("p1", "p2")}
+    return {name: experiments.run_track(name) for name in ("p1", "p2")}
 
 
 @pytest.mark.slow

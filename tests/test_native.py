@@ -154,12 +154,13 @@ def test_block_control_equals_the_per_step_loop():
     """ClosedLoop.run in C blocks (native_control) = the per-step Python loop, to round-off."""
     from robofish_mj import closedloop, native_control
     from robofish_mj.control.paths import p2
+    from robofish_mj.control.tracking import track_config
 
     if not native_control.available():
         pytest.skip("numba not installed")
     out = {}
     for nat in (False, True):
-        loop = closedloop.ClosedLoop(DEFAULT.replace(gait__ramp_time=0.0), config=closedloop.track_config())
+        loop = closedloop.ClosedLoop(DEFAULT.replace(gait__ramp_time=0.0), config=track_config())
         path = p2()
         head = path.initial_heading()
         loop.reset(path.position(0.0), yaw=head.yaw, pitch=head.pitch, speed=0.4)
@@ -175,8 +176,9 @@ def test_block_control_equals_the_per_step_loop():
 
 def _tracking_loop(path, *, config=None):
     from robofish_mj import closedloop
+    from robofish_mj.control.tracking import track_config
 
-    loop = closedloop.ClosedLoop(DEFAULT.replace(gait__ramp_time=0.0), config=config or closedloop.track_config())
+    loop = closedloop.ClosedLoop(DEFAULT.replace(gait__ramp_time=0.0), config=config or track_config())
     head = path.initial_heading()
     loop.reset(path.position(0.0), yaw=head.yaw, pitch=head.pitch, speed=0.4)
     loop.autopilot.follow(path)
@@ -219,6 +221,7 @@ def test_compiled_loop_set_points_and_continuation():
     """Set-point mode (callable stairs) in the compiled loop, then per-step Python steps after it:
     the same as the Python loop throughout (the memory is handed back between the two)."""
     from robofish_mj import closedloop
+    from robofish_mj.control.speed_map import speed_to_drive
 
     def stairs(t):
         return np.radians(10.0) if t >= 0.6 else 0.0
@@ -226,7 +229,7 @@ def test_compiled_loop_set_points_and_continuation():
     out = {}
     for nat in (False, "loop"):
         loop = closedloop.ClosedLoop(DEFAULT)
-        loop.reset(speed=0.0, command=closedloop.Command(speed_drive=closedloop.speed_to_drive(0.2)))
+        loop.reset(speed=0.0, command=closedloop.Command(speed_drive=speed_to_drive(0.2)))
         loop.autopilot.hold(speed=0.2, yaw=0.0, pitch=stairs, roll=None)  # roll open loop
 
         out[nat] = loop.run(1.2, native=nat)  # compiled (or Python) up to 1.2 s ...

@@ -334,7 +334,7 @@ CLI_TIMING = {"legacy_step": False}
 
 
 def test_autopilot_through_env_matches_closedloop_short():
-    from robofish_mj.closedloop import run_track
+    from robofish_mj.experiments import run_track
 
     env = tasks.load("track_p2", {"random": 0, **NO_NOISE}, {"time_limit": 2.0, **CLI_TIMING})
     try:
@@ -349,8 +349,8 @@ def test_autopilot_through_env_matches_closedloop_short():
 
 @slow
 def test_autopilot_through_env_reproduces_cli_track_p2():
-    """3-D RMSE of P2 through the env within 5 % of ``closedloop.run_track`` (what ``robofish track p2`` runs)."""
-    from robofish_mj.closedloop import run_track
+    """3-D RMSE of P2 through the env within 5 % of ``experiments.run_track`` (what ``robofish track p2`` runs)."""
+    from robofish_mj.experiments import run_track
 
     duration = 64.0
     cli = run_track(paths.p2(), duration=duration)

@@ -6,7 +6,7 @@ Measures, on the default fish (same model, same integrator for every rate):
   open-loop forward swim) of bare MuJoCo (no callback), with the Python
   hydrodynamics callback and with the native (numba) one, and their ratios to bare;
 * the closed-loop real-time factor (simulated s per wall s) of tracking P2 (64 s) with
-  the autopilot (``robofish_mj.closedloop.run_track``; compiled loop with numba), and
+  the autopilot (``robofish_mj.experiments.run_track``; compiled loop with numba), and
   what the physics alone gives at P2's swimming speed;
 * batch scaling: a batch of fish through ``robofish_mj.batch``'s rollout on 1 and N threads;
 * frame time of a 640x480 render (``robofish_mj.render``), skipped with a note
@@ -123,7 +123,7 @@ def batch_scaling(*, nfish: int | None = None, nthread: int | None = None, nstep
 
 
 def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
-    """Real-time factor of the closed loop on P2 (closedloop.run_track, compiled loop when numba is there).
+    """Real-time factor of the closed loop on P2 (experiments.run_track, compiled loop when numba is there).
 
     ``factor`` = simulated s / wall s of stepping, the best of ``repeats`` runs (``factors``: all);
     ``setup_s`` is the first run's set-up (installing the native callbacks and loading the compiled
@@ -135,7 +135,8 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
     physics_factor / factor - 1 can come out slightly negative).
     """
     from .. import hydro, native
-    from ..closedloop import run_track, speed_to_drive
+    from ..control.speed_map import speed_to_drive
+    from ..experiments import run_track
 
     physics = None
     if native.available():
@@ -160,7 +161,7 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
         wall = res.wall_time_s if wall is None else min(wall, res.wall_time_s)
         if physics is not None:
             physics_rates.append(physics())
-    out = {"mode": "closed-loop P2 (closedloop.run_track)", "sim_s": duration, "wall_s": wall, "setup_s": setup,
+    out = {"mode": "closed-loop P2 (experiments.run_track)", "sim_s": duration, "wall_s": wall, "setup_s": setup,
            "factor": max(factors), "factors": factors, "factor_with_setup": duration / (wall + setup)}
     if physics_rates:
         out["physics_factor"] = max(physics_rates)

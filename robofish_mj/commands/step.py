@@ -2,7 +2,7 @@
 
 ``robofish step {speed,yaw,pitch,roll} VALUE`` - speed in m/s (0..0.45), angles
 in degrees (-45..45; negative values are plain arguments: ``robofish step pitch -15``).
-Starting states as in ``closedloop.run_step_test``: a speed step starts from the steady state of
+Starting states as in ``experiments.run_step_test``: a speed step starts from the steady state of
 ``--initial-speed`` (default: the Table 1 set point before VALUE in 0 -> 0.1 -> 0.2 -> 0.3 -> 0.4
 m/s; from 0 at rest), held 20 s under closed loop first; pitch/roll from steady swimming at
 TILT_STEP_SPEED (6 s after the step); yaw from rest at 0.2 m/s. JSON keys: channel, setpoint,
@@ -48,7 +48,7 @@ def step_value(channel: str, text: str) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..closedloop import run_step_test
+    from ..experiments import run_step_test
 
     try:
         value = step_value(args.channel, args.value)

@@ -1,10 +1,10 @@
 """``robofish track``: path tracking along P1, P2 or a CSV path (Table 3, D12-D13).
 
 ``robofish track {p1,p2,PATH.csv} [--guidance {ours,paper}]``; the CSV has a header naming
-t,x,y,z (NED, m; t from 0 s). ``--guidance ours`` (default) is ``closedloop.track_config()``:
+t,x,y,z (NED, m; t from 0 s). ``--guidance ours`` (default) is ``control.tracking.track_config()``:
 look-ahead steering, the along-track speed law with the path speed fed forward, zeta 3 1/s and
 the tracking yaw loop, the run of the Table 3 tests; ``--guidance paper`` is the paper's Eq. (23)
-on our fish, ``AutopilotConfig()`` as it is (``closedloop.guidance_config``). JSON keys: path,
+on our fish, ``AutopilotConfig()`` as it is (``control.tracking.guidance_config``). JSON keys: path,
 guidance, rmse_m ([x, y, z]), rmse_3d_m, mean_speed_mps, duration_s, sim_time_s, wall_time_s, the
 recoil and joint keys (and video with ``--video FILE``, default guidance only).
 """
@@ -35,7 +35,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..closedloop import run_track
+    from ..experiments import run_track
     from ..control.paths import get_path
 
     path = get_path(args.path)  # FileNotFoundError / ValueError -> one line, exit 2

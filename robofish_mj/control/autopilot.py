@@ -55,7 +55,7 @@ _G_TILT = 30.8  # rad per m of ballast: m_j / (m BG) = 0.008 / (0.0865 * 0.003) 
 
 
 def _speed_gains() -> RLCGains:
-    # Calibrated on the fish with added mass (closedloop.run_step_test, 0.1 and 0.4 m/s): K_i G = 0.15 1/s,
+    # Calibrated on the fish with added mass (experiments.run_step_test, 0.1 and 0.4 m/s): K_i G = 0.15 1/s,
     # lambda = K_i/K_p = 1.5 1/s -> 8 % overshoot / 17 s at 0.1 m/s, 0.2 % / 1.6 s at 0.4 m/s. The starting
     # values (K_i G = 0.3, lambda = 3) overshot the 0.1 m/s step by 16 %.
     ki = 0.15 / _G_SPEED
@@ -68,14 +68,14 @@ def yaw_gains(wn: float = 0.6, zeta: float = 0.7) -> RLCGains:
 
     Defaults calibrated on the fish with added mass for set-point steps (Table 1): 3-5 % overshoot,
     6-11 s settling. The starting values (0.7 rad/s, 0.45) overshot 7 %; tracking uses its own
-    (closedloop.track_config)."""
+    (control.tracking.track_config)."""
     lim = math.radians(20.0)
     return RLCGains.from_pi(kp=2 * zeta * wn / _G_YAW, ki=wn**2 / _G_YAW, u_min=-lim, u_max=lim, wrap_error=True)
 
 
 def _pitch_gains() -> RLCGains:
     # Pendulum plant theta_ss = -G Delta l_x (omega_n ~ 3.8 rad/s). Tuned on the MuJoCo plant (hull
-    # Magnus lift off; closedloop.run_step_test, -15 deg at 0.2 m/s, rate-limited ballast):
+    # Magnus lift off; experiments.run_step_test, -15 deg at 0.2 m/s, rate-limited ballast):
     # K_p G = 0.6, K_i G = 2 1/s -> 1.8 s, 1.5 % overshoot (ideal ballast 2.6 s). K_p G = 0.3, K_i G = 3 (the
     # earlier gains) gave 2.7 s and 13 %, at 0.4 m/s (Table 3's speed) a -5 deg step from level overshot
     # 47 % (K_p G = 1: 28 %), and on P2 the depth loop fell into a +-15 deg limit cycle with the ballast

@@ -1,11 +1,11 @@
 """The autopilot (robofish_mj.control.Autopilot) as a dm-control policy, and a rollout helper.
 
-``autopilot_policy(env)`` builds the same closed loop as ``closedloop``'s
+``autopilot_policy(env)`` builds the same closed loop as ``experiments``'
 runners, reading its Measurement from the observations instead of MjData:
 
-* track tasks: ``follow(path)`` with the look-ahead ``closedloop.run_track``
+* track tasks: ``follow(path)`` with the look-ahead ``experiments.run_track``
   uses (``TRACK_LOOKAHEAD``); u(-1) = the gait for the initial speed;
-* swim: ``hold(speed, yaw=0, pitch=0, roll=0)`` (``closedloop.run_step_test("speed")``);
+* swim: ``hold(speed, yaw=0, pitch=0, roll=0)`` (``experiments.run_step_test("speed")``);
 * heading: ``hold(speed=0.2, yaw=target, pitch=0, roll=0)`` (D15);
 * dive: ``hold(speed=0.1, yaw=0, pitch, roll)`` (slow swim, ``TILT_STEP_SPEED``).
 
@@ -21,8 +21,10 @@ import time
 
 import numpy as np
 
-from ..closedloop import AttitudeFilter, speed_to_drive, track_config
 from ..control.autopilot import Autopilot, AutopilotConfig, Command, Measurement
+from ..control.filters import AttitudeFilter
+from ..control.speed_map import speed_to_drive
+from ..control.tracking import track_config
 from .dive import Dive
 from .heading import Heading
 from .swim import Swim
@@ -37,7 +39,7 @@ class AutopilotPolicy:
     Args:
         env: an environment from ``robofish_mj.tasks.load``.
         config: autopilot gains; default AutopilotConfig() (track tasks:
-            ``closedloop.track_config()``, as ``robofish track``).
+            ``control.tracking.track_config()``, as ``robofish track``).
 
     Attributes:
         autopilot: the :class:`Autopilot` (its ``last_references`` and ``command`` can be read).

@@ -3,7 +3,7 @@
 The fish starts on the path's first point, heading along its initial tangent
 (``Path.initial_heading``), at the reference speed |path velocity(0)| (capped
 at v_max = 0.45 m/s, D12), plus the seeded noise; the gait has no start-up ramp
-(as ``closedloop.run_track``). Observations add the reference point path(t)
+(as ``experiments.run_track``). Observations add the reference point path(t)
 (``reference``, NED, m), the path error = reference - position in NED
 (``path_error``, m) and in the body frame (``path_error_body``: forward,
 starboard, down, m), and the reference velocity in the body frame
@@ -141,7 +141,7 @@ def _track_env(pth: paths.Path | None, *, action, random, params, position_noise
     p = (params or DEFAULT)
     if not isinstance(p, FishParams):
         raise ValueError(f"params must be a robofish_mj.params.FishParams, got {type(p).__name__}")
-    p = p.replace(gait__ramp_time=0.0)  # starts at reference speed: no start-up ramp (closedloop.run_track)
+    p = p.replace(gait__ramp_time=0.0)  # starts at reference speed: no start-up ramp (experiments.run_track)
     length = pth.duration if pth is not None else (duration or paths.RANDOM_PATH_DURATION)
     task = Track(path=pth, duration=length, action=action, random=random, **_noise(position_noise, heading_noise))
     return make_environment(task, params=p, time_limit=length, environment_kwargs=environment_kwargs)
