@@ -24,6 +24,7 @@ __all__ = [
     "Derived",
     "FishIds",
     "NED_FLIP",
+    "euler_zyx",
     "derive",
     "load",
     "snout_geometry",
@@ -34,6 +35,16 @@ __all__ = [
 
 # diag(1, -1, -1): MuJoCo (z up, y port) <-> NED (z down, y starboard), world and body alike.
 NED_FLIP = np.diag([1.0, -1.0, -1.0])
+
+
+def euler_zyx(R: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) (rad) of a body-to-earth rotation matrix (3, 3), zyx
+    (docs/model.md, "Six-DoF body", Eq. 12)."""
+    return (
+        math.atan2(R[2, 1], R[2, 2]),
+        -math.asin(max(-1.0, min(1.0, R[2, 0]))),
+        math.atan2(R[1, 0], R[0, 0]),
+    )
 
 HULL_BODIES = ("head", "link2", "link3", "link4")
 TAIL_JOINTS = ("joint2", "joint3", "joint4")

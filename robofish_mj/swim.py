@@ -14,83 +14,22 @@ from typing import Callable
 import numpy as np
 
 from . import gait as gaits
-from . import hydro
 from . import model as fishmodel
 from . import taildrive
-from .model import NED_FLIP
 from .params import DEFAULT, FishParams, check_range
+from .plant import DivergenceError, Plant  # DivergenceError: what a swim raises, importable from here
 from .trajectory import Trajectory
 
 __all__ = [
     "GAITS",
-    "FishState",
     "OpenLoop",
     "open_loop_controls",
     "simulate",
     "tail_controls",
     "DivergenceError",
-    "check_finite",
-    "warning_names",
 ]
 
 GAITS = gaits.PATTERNS + tuple(gaits.SHAPED) + gaits.SCHEDULES
-
-
-class DivergenceError(RuntimeError):
-    """The simulation blew up (NaN, huge state or a MuJoCo warning)."""
-
-
-def euler_zyx(R: np.ndarray) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) (rad) of a body-to-earth rotation matrix, zyx
-    (docs/model.md, "Six-DoF body", Eq. 12)."""
-    return (
-        math.atan2(R[2, 1], R[2, 2]),
-        -math.asin(max(-1.0, min(1.0, R[2, 0]))),
-        math.atan2(R[1, 0], R[0, 0]),
-    )
-
-
-class FishState:
-    """Named read-outs of a robofish MjData in NED (no state of its own besides scratch)."""
-
-    def __init__(self, model):
-        import mujoco
-
-        self.model = model
-        self.ids = fishmodel.ids(model)
-        self._vel = np.zeros(6)
-        self._mujoco = mujoco
-
-    def position_ned(self, data) -> np.ndarray:
-        """Centre of buoyancy (straight pose) in NED (m), (3,)."""
-        return NED_FLIP @ data.site_xpos[self.ids.cb_site]
-
-    def rotation_ned(self, data) -> np.ndarray:
-        """Body-to-earth rotation in NED axes, (3, 3)."""
-        R = data.xmat[self.ids.head].reshape(3, 3)
-        return NED_FLIP @ R @ NED_FLIP
-
-    def euler_ned(self, data) -> tuple[float, float, float]:
-        """roll, pitch, yaw (rad), zyx, NED."""
-        return euler_zyx(self.rotation_ned(data))
-
-    def velocity_body(self, data) -> np.ndarray:
-        """[u, v, w, p, q, r] in the NED body frame (m/s, rad/s), (6,)."""
-        self._mujoco.mj_objectVelocity(self.model, data, self._mujoco.mjtObj.mjOBJ_SITE, self.ids.cb_site, self._vel, 1)
-        w, v = self._vel[:3], self._vel[3:]
-        return np.array([v[0], -v[1], -v[2], w[0], -w[1], -w[2]])
-
-    def joint_angles(self, data) -> np.ndarray:
-        """theta_2..theta_5 (rad), > 0 = toward starboard, (4,)."""
-        return data.qpos[list(self.ids.chain_qpos)].copy()
-
-    def tail_tip_ned(self, data) -> np.ndarray:
-        """Trailing-edge position in NED (m), (3,)."""
-        return NED_FLIP @ data.site_xpos[self.ids.fin_te]
-
-    def ballast(self, data) -> np.ndarray:
-        """Ballast displacements [dl_x (forward), dl_y (starboard)] (m), (2,)."""
-        return data.qpos[list(self.ids.ballast_qpos)].copy()
 
 
 def tail_controls(t, params: FishParams, pattern: str, *, amplitude_scale: float = 1.0, bias: float | None = None):
@@ -110,74 +49,6 @@ def tail_controls(t, params: FishParams, pattern: str, *, amplitude_scale: float
     omega = 2.0 * math.pi * params.gait.frequency
     ctrl = drive.controls(omega * t, omega, t, amplitude_scale, b)
     return ctrl[..., :3], ctrl[..., 3:]
-
-
-# MuJoCo warnings (mjtWarning) and what they mean here. BADQPOS / BADQVEL / BADQACC:
-# MuJoCo found a NaN, inf or |value| > 1e10 and reset the state (mj_resetData).
-WARNING_CAUSES = {
-    "mjWARN_INERTIA": "a body's inertia is not positive definite",
-    "mjWARN_CONTACTFULL": "the contact buffer is full",
-    "mjWARN_CNSTRFULL": "the constraint buffer is full",
-    "mjWARN_BADQPOS": "NaN, inf or huge value in qpos (MuJoCo reset the state)",
-    "mjWARN_BADQVEL": "NaN, inf or huge value in qvel (MuJoCo reset the state)",
-    "mjWARN_BADQACC": "NaN, inf or huge value in qacc, e.g. from NaN forces (MuJoCo reset the state)",
-    "mjWARN_BADCTRL": "NaN, inf or huge control (MuJoCo zeroed ctrl)",
-}
-MAX_QVEL = 1e3  # |qvel| above this (m/s, rad/s) is a blow-up: the fish swims at ~0.2 m/s
-
-
-def warning_names(data, before=None) -> list[str]:
-    """Names of the MuJoCo warnings raised in ``data`` (since the counts ``before``, (mjNWARNING,), if given)."""
-    import mujoco
-
-    n = np.asarray(data.warning.number)
-    base = np.zeros_like(n) if before is None else np.asarray(before)
-    return [mujoco.mjtWarning(i).name for i in np.flatnonzero(n > base)]
-
-
-def describe_warnings(data, names) -> str:
-    """One phrase per warning: name, cause and the index MuJoCo logged (e.g. the DOF)."""
-    import mujoco
-
-    out = []
-    for name in names:
-        info = data.warning[int(getattr(mujoco.mjtWarning, name))].lastinfo
-        where = f" at index {int(info)}" if name in ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL") else ""
-        out.append(f"MuJoCo warning {name}{where}: {WARNING_CAUSES.get(name, 'see the MuJoCo docs')}")
-    return "; ".join(out)
-
-
-def check_finite(data, time_s: float, *, before=None) -> None:
-    """Raise DivergenceError if the state is not finite or huge, or MuJoCo warned.
-
-    Args:
-        data: the MjData.
-        time_s: simulated time (s) to report: the step's time, since MuJoCo's
-            reset after a bad state sets ``data.time`` back to 0.
-        before: warning counts (mjNWARNING,) to compare with; None = any warning counts.
-
-    Raises:
-        DivergenceError: "simulation diverged at t = T s: CAUSE".
-    """
-    names = warning_names(data, before)
-    if names:
-        raise DivergenceError(f"simulation diverged at t = {time_s:.3f} s: {describe_warnings(data, names)}")
-    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-        raise DivergenceError(f"simulation diverged at t = {time_s:.3f} s: state is NaN/inf")
-    vmax = float(np.max(np.abs(data.qvel))) if data.qvel.size else 0.0
-    if vmax > MAX_QVEL:
-        raise DivergenceError(f"simulation diverged at t = {time_s:.3f} s: |qvel| = {vmax:.3g} > {MAX_QVEL:g}")
-
-
-def check_advanced(data, t_expected: float, dt: float) -> None:
-    """Raise DivergenceError if ``mj_step`` did not bring ``data.time`` to t_expected (s).
-
-    MuJoCo resets a state that went bad (NaN, huge values) and carries on from
-    t = 0; the caller's expected time is then the one to report.
-    """
-    if data.time < t_expected - 0.5 * dt:
-        check_finite(data, t_expected)
-        raise DivergenceError(f"simulation diverged at t = {t_expected:.3f} s: MuJoCo reset the state")
 
 
 def open_loop_controls(params: FishParams, gait: str, t, *, amplitude_scale: float = 1.0):
@@ -226,18 +97,15 @@ class OpenLoop:
     """
 
     def __init__(self, params: FishParams | None = None, *, gait: str = "forward", duration: float = 20.0):
-        import mujoco
-
         self.params = p = params or DEFAULT
         if gait not in GAITS:
             raise ValueError(f"gait must be one of {', '.join(GAITS)}; got {gait!r}")
         self.gait = gait
         self.duration = check_range("duration", duration, 0.0, 3600.0, lo_open=True, unit="s")
-        self.model = m = fishmodel.load(p)
-        self.data = d = mujoco.MjData(m)
-        mujoco.mj_resetDataKeyframe(m, d, 0)
-        self.reader = FishState(m)
-        self.dt = m.opt.timestep
+        self.plant = Plant(p)
+        self.model, self.data = self.plant.model, self.plant.data
+        self.reader = self.plant.state
+        self.dt = self.plant.dt
         self.nstep = int(round(self.duration / self.dt))
         # control held over each step, evaluated at its end
         self.servo, self.motor = open_loop_controls(p, gait, (np.arange(self.nstep) + 1) * self.dt)
@@ -245,19 +113,14 @@ class OpenLoop:
         self.i = 0
         self.on_step: list[Callable[["OpenLoop"], None]] = []
         self.hydro = None
-        self._ctx = None
-        self._mujoco = mujoco
 
     def __enter__(self) -> "OpenLoop":
-        self._ctx = hydro.installed(self.model, self.params)
-        self.hydro = self._ctx.__enter__()
-        self.hydro.reset_limiter_count()
-        self._mujoco.mj_forward(self.model, self.data)
+        self.hydro = self.plant.__enter__().hydro
+        self.plant.forward()
         return self
 
     def __exit__(self, *exc) -> None:
-        self._ctx.__exit__(*exc)
-        self._ctx = None
+        self.plant.__exit__(*exc)
 
     @property
     def done(self) -> bool:
@@ -268,13 +131,10 @@ class OpenLoop:
         d = self.data
         d.ctrl[self._servo_ids] = self.servo[self.i]
         d.ctrl[self._motor_ids] = self.motor[self.i]
-        t = d.time
-        self._mujoco.mj_step(self.model, d)
-        self.hydro.check()
+        self.plant.step()
         self.i += 1
-        check_advanced(d, t + self.dt, self.dt)  # a reset state: report the step's time and cause
-        if self.i % 1000 == 0 or self.i == self.nstep:
-            check_finite(d, d.time)
+        if self.i == self.nstep:
+            self.plant.check()
         for f in self.on_step:
             f(self)
 

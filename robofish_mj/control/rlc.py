@@ -263,6 +263,10 @@ class ReachingLawController:
         """The last sliding variable S ([e]/s)."""
         return self._state.s
 
+    def load_state(self, state: RLCState) -> None:
+        """Carry on from ``state`` (e.g. the memory a compiled loop advanced)."""
+        self._state = RLCState(*state)
+
     def reset(self, u0: float | None = None) -> None:
         """Forget the error history; set the held output to ``u0`` (default ``gains.u0``)."""
         self._state = rlc_initial_state(self._gains, u0=u0)

@@ -1,0 +1,100 @@
+"""robofish_mj.plant: the one reset, the one stepping call, the read-outs and the divergence check."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from robofish_mj import model as fishmodel
+from robofish_mj import plant
+from robofish_mj.model import NED_FLIP
+from robofish_mj.params import DEFAULT
+
+
+@pytest.fixture(scope="module")
+def fish_model():
+    return fishmodel.load(DEFAULT, scene=False, skin=False)
+
+
+@pytest.mark.parametrize("yaw, pitch, speed", [(0.0, 0.0, 0.0), (0.7, -0.3, 0.25), (-2.9, 0.4, 0.1)])
+def test_place_puts_the_fish_at_the_pose(fish_model, yaw, pitch, speed):
+    """The centre of buoyancy lands on the NED position, the zyx angles are (0, pitch, yaw) and the
+    velocity is the surge speed along the body x axis only."""
+    m = fish_model
+    d = mujoco.MjData(m)
+    d.qvel[:] = 1.0  # whatever was there before is reset
+    st = plant.FishState(m)
+    pos = np.array([0.3, -1.2, 0.45])
+    plant.place(m, d, st.ids, pos, yaw, pitch, speed)
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(st.position_ned(d), pos, atol=1e-12)
+    np.testing.assert_allclose(st.euler_ned(d), (0.0, pitch, yaw), atol=1e-12)
+    np.testing.assert_allclose(st.velocity_body(d), [speed, 0, 0, 0, 0, 0], atol=1e-12)
+    np.testing.assert_array_equal(st.joint_angles(d), np.zeros(4))
+    assert d.time == 0.0
+
+
+def test_readout_is_the_named_readers(fish_model):
+    """FishState.read gives the same values as the one-at-a-time readers, in NED (a flip of MuJoCo's)."""
+    m = fish_model
+    d = mujoco.MjData(m)
+    st = plant.FishState(m)
+    plant.place(m, d, st.ids, (0.1, 0.2, 0.3), 0.5, 0.1, 0.2)
+    d.qpos[list(st.ids.chain_qpos)] = (0.1, -0.2, 0.3, 0.05)
+    mujoco.mj_forward(m, d)
+    r = st.read(d, fin_thrust=0.125)
+    np.testing.assert_array_equal(r.position, NED_FLIP @ d.site_xpos[st.ids.cb_site])
+    np.testing.assert_array_equal(r.rotation, NED_FLIP @ d.xmat[st.ids.head].reshape(3, 3) @ NED_FLIP)
+    np.testing.assert_array_equal(r.euler, st.euler_ned(d))
+    np.testing.assert_array_equal(r.velocity, st.velocity_body(d))
+    np.testing.assert_array_equal(r.joint_angles, (0.1, -0.2, 0.3, 0.05))
+    assert r.fin_thrust == 0.125
+
+
+@pytest.mark.parametrize("nstep", [1, 2, 5])
+def test_advance_split_is_mj_step(fish_model, nstep):
+    """dm_control's legacy order (mj_step2, then mj_step1 of the new state) gives mj_step's states to the bit."""
+    m = fish_model
+    a, b = mujoco.MjData(m), mujoco.MjData(m)
+    for d in (a, b):
+        plant.place(m, d, plant.FishState(m).ids, (0, 0, 0.2), 0.3, 0.0, 0.2)
+        d.ctrl[:3] = (0.2, -0.1, 0.3)
+    mujoco.mj_forward(m, b)  # the mj_step1 part the split order expects to have run
+    plant.advance(m, a, nstep)
+    plant.advance(m, b, nstep, split=True)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    np.testing.assert_array_equal(a.qvel, b.qvel)
+    assert a.time == b.time == pytest.approx(nstep * m.opt.timestep)
+    c = mujoco.MjData(m)
+    mujoco.mj_copyData(c, m, a)
+    plant.advance(m, c, 0, split=True)  # mj_step1 only: positions up to date, the state unchanged
+    np.testing.assert_array_equal(c.qpos, a.qpos)
+    np.testing.assert_allclose(c.site_xpos, b.site_xpos, atol=0)
+
+
+def test_plant_steps_with_the_hydrodynamics_and_checks():
+    """Inside the block the fish floats near neutral (buoyancy acts); a NaN state is a DivergenceError
+    naming the step's time and MuJoCo's warning; outside the block there is no hydrodynamics."""
+    fish = plant.Plant(DEFAULT)
+    assert fish.hydro is None
+    with fish:
+        fish.place((0.0, 0.0, 0.5))
+        fish.forward()
+        fish.step(200)
+        assert abs(fish.state.position_ned(fish.data)[2] - 0.5) < 0.01  # buoyancy ~ weight: hardly sinks
+        assert fish.hydro.native in (True, False)
+        fish.data.qvel[2] = math.nan
+        with pytest.raises(plant.DivergenceError, match=r"simulation diverged at t = 0\.201 s: MuJoCo warning mjWARN_BADQ"):
+            fish.step()
+    with fish:
+        fish.place((0.0, 0.0, 0.5))
+        fish.data.qvel[0] = 5e3
+        with pytest.raises(plant.DivergenceError, match=r"\|qvel\| = 5e\+03 > 1000"):
+            fish.check()
+    bare = plant.Plant(DEFAULT)
+    bare.place((0.0, 0.0, 0.5))
+    bare.step(200)  # no buoyancy outside the block: the fish falls
+    assert bare.state.position_ned(bare.data)[2] > 0.5 + 0.5 * 9.81 * 0.2 ** 2 * 0.9
