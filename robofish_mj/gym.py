@@ -72,14 +72,11 @@ path and start. Rendering: ``render_mode`` ``"rgb_array"`` ((H, W, 3) uint8) or
 ``"depth_array"`` ((H, W) float32, m), from the fish's ``tracking`` camera;
 ``metadata["render_fps"]`` = round(1 / control_timestep) = 100.
 
-Vector envs: ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point",
-nthread=k)`` gives a :class:`RobofishVectorEnv`: N fish in one process, Gymnasium's
-NEXT_STEP autoreset (``metadata["autoreset_mode"]``, as ``SyncVectorEnv``), the same as
-N single envs seeded ``seed + i`` (or a list of seeds) to the bit; ``reset`` takes
-``options={"reset_mask": ...}`` as SyncVectorEnv does. Each step runs every fish's
-task logic in Python and advances all fish's physics with ``mujoco.rollout`` on a
-pool of k threads (default 1); :class:`RobofishVectorEnv` says how and what it
-costs (``benchmarks/vector_env.py``: on 2 shared cores no faster than N single envs).
+Vector envs: ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` gives a
+:class:`RobofishVectorEnv`: N fish in one process, Gymnasium's NEXT_STEP autoreset
+(``metadata["autoreset_mode"]``, as ``SyncVectorEnv``), the same as N single envs seeded
+``seed + i`` (or a list of seeds) to the bit; ``reset`` takes ``options={"reset_mask": ...}``
+as SyncVectorEnv does. Each fish is stepped by its own Physics, one after another.
 ``gym.make_vec(..., vectorization_mode="sync")`` gives Gymnasium's own SyncVectorEnv
 over single envs (the reference the tests compare with).
 """
@@ -88,25 +85,20 @@ from __future__ import annotations
 
 import math
 import os
-import threading
-from concurrent.futures import ThreadPoolExecutor
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless, as robofish_mj.tasks
 
 import dm_env
 import gymnasium
-import mujoco
 import numpy as np
 from dm_control.rl import control as dm_control_env
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from mujoco import rollout
 
 from . import tasks
 from .control import paths
 from .tasks import dive, heading, swim
-from .tasks.base import FishTask
 from .tasks.policy import AutopilotPolicy
 
 __all__ = ["IDS", "OBSERVATION_ELEMENTS", "REWARD_THRESHOLDS", "RobofishEnv", "RobofishVectorEnv", "register"]
@@ -312,141 +304,6 @@ class RobofishEnv(gymnasium.Env):
         self._env.physics.free()
 
 
-# --- the batch path of RobofishVectorEnv ---------------------------------------------------
-_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_USER = mujoco.mjtState.mjSTATE_USER  # ctrl first, then qfrc/xfrc_applied, mocap, eq_active, userdata
-_ROLLOUTS = threading.local()  # one mujoco.rollout.Rollout (no pool: runs on the calling thread) per thread
-
-
-def _rollout_runner():
-    r = getattr(_ROLLOUTS, "runner", None)
-    if r is None:
-        r = _ROLLOUTS.runner = rollout.Rollout(nthread=0)
-    return r
-
-
-def _open_loop_hook(task, physics, n: int) -> bool:
-    """Whether the coming n sub-steps' controls are known after ``before_step``, whatever the state.
-
-    True without a sub-step hook (ctrl is held over the control step) and with FishTask's
-    own planner, which writes the rows ``before_step`` planned (``FishTask._plan``) while
-    they last; false for any other hook (it could read the state between sub-steps).
-    """
-    hook = physics.substep_control
-    if hook is None:
-        return True
-    plan = getattr(task, "_plan", None)
-    return (isinstance(task, FishTask) and type(task)._drive is FishTask._drive
-            and getattr(hook, "__self__", None) is task and getattr(hook, "__func__", None) is FishTask._drive
-            and plan is not None and plan.shape[0] >= n)
-
-
-def _record_controls(physics, n: int) -> np.ndarray:
-    """The user inputs (mjSTATE_USER rows) of the coming n physics steps, as Physics.step would apply them.
-
-    Runs the sub-step hook once per step exactly as ``Physics.step`` does (it writes ``ctrl``
-    and advances the task's sub-step counter); every other input is held.
-    """
-    m, d = physics.model.ptr, physics.data.ptr
-    row = np.empty(mujoco.mj_stateSize(m, _USER))
-    mujoco.mj_getState(m, d, row, _USER)
-    seq = np.repeat(row[None, :], n, axis=0)
-    hook = physics.substep_control
-    if hook is not None:
-        nu = m.nu
-        for k in range(n):
-            hook(physics)
-            seq[k, :nu] = d.ctrl
-    return seq
-
-
-class _Advance:
-    """``Physics.step(n)`` of one fish through ``mujoco.rollout`` on the fish's own MjData.
-
-    Made right after ``before_step``: records the control step's inputs (the sub-step
-    hook run n times, :func:`_record_controls`). With ``legacy_step`` (dm_control's
-    default; not RK4) the calls are Physics.step's, regrouped: its per-sub-step
-    ``mj_step2`` + ``mj_step1`` is ``mj_step2`` on the ``mj_step1`` left by the previous
-    step (or by whatever edited the state since), then n - 1 ``mj_step`` (= ``mj_step1``
-    + ``mj_step2``; ``mj_step1`` reads no ctrl), then ``mj_step1``. The n - 1 steps are one
-    rollout on the fish's own data, from its full physics state and qacc_warmstart; it
-    leaves the state after the last step there (warm start included, which a rollout's
-    scratch data would not return), and the final ``mj_step1`` brings positions,
-    velocities and the hydrodynamics read-out (fin thrust) up to date. Without
-    legacy_step (or with RK4) the rollout takes all n sub-steps, each an ``mj_step``,
-    as Physics.step does.
-
-    A MuJoCo warning stops a rollout after the step that raised it, where Physics.step
-    goes on (or stops one step phase earlier, after a reset by ``mj_step1``). Such a
-    control step is rewound (the whole MjData as before it, derived quantities too, and
-    the task's attributes as after ``before_step``) and run again by ``Physics.step``
-    itself, so a divergence leaves the same state and reports the same time and cause
-    as a single env.
-
-    Three parts: :meth:`begin` and :meth:`end` (Python, the GIL: the snapshot,
-    ``Physics.check_invalid_state``, which raises DivergenceError, and any rerun) around
-    :meth:`run` (MuJoCo calls only, for a worker thread).
-    """
-
-    def __init__(self, task, physics, n: int, snapshot) -> None:
-        self.task, self.physics, self.n, self.snapshot = task, physics, n, snapshot
-        m, d = physics.model.ptr, physics.data.ptr
-        self.task_state = dict(task.__dict__)  # the hook only reassigns attributes (its sub-step counter)
-        self.ctrl = d.ctrl.copy()
-        self.controls = _record_controls(physics, n)
-        self.split = physics.legacy_step and physics.model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4.value
-        self.init = np.empty((1, mujoco.mj_stateSize(m, _FULL)))
-        self.rerun = False
-
-    def begin(self) -> None:
-        ph = self.physics
-        m, d = ph.model.ptr, ph.data.ptr
-        self._check = ph.check_invalid_state()
-        self._check.__enter__()
-        mujoco.mj_copyData(self.snapshot, m, d)  # d.ctrl as before the hook ran
-        self.snapshot.ctrl[:] = self.ctrl
-        self.warnings_before = d.warning.number.copy()  # the rollout clears the counters
-
-    def run(self) -> None:
-        m, d = self.physics.model.ptr, self.physics.data.ptr
-        n, first = self.n, 0
-        if self.split:  # the first sub-step's mj_step2, on the mj_step1 already in the data
-            t = d.time
-            mujoco.mj_setState(m, d, self.controls[0], _USER)
-            mujoco.mj_step2(m, d)
-            if np.any(d.warning.number != self.warnings_before) or d.time <= t:
-                self.rerun = True
-                return
-            first = 1
-        if n > first:
-            mujoco.mj_getState(m, d, self.init[0], _FULL)
-            warmstart = d.qacc_warmstart[None].copy()
-            _rollout_runner().rollout([m], [d], self.init, self.controls[None, first:], control_spec=_USER,
-                                      skip_checks=True, nstep=n - first, initial_warmstart=warmstart)
-            if np.any(d.warning.number):
-                self.rerun = True
-                return
-            if self.physics.legacy_step:
-                mujoco.mj_step1(m, d)
-        d.warning.number[:] += self.warnings_before
-
-    def end(self) -> None:
-        """Raises DivergenceError as Physics.step does."""
-        ph = self.physics
-        if not self.rerun:
-            self._check.__exit__(None, None, None)
-            return
-        m, d = ph.model.ptr, ph.data.ptr
-        d.warning.number[:] += self.warnings_before
-        try:  # a warning: close this check quietly, rewind, and let Physics.step take the step
-            self._check.__exit__(None, None, None)
-        except tasks.DivergenceError:
-            pass
-        mujoco.mj_copyData(d, m, self.snapshot)
-        self.task.__dict__.update(self.task_state)
-        ph.step(self.n)
-
-
 class RobofishVectorEnv(VectorEnv):
     """``num_envs`` fish of one task stepped together (Gymnasium ``VectorEnv``, NEXT_STEP autoreset).
 
@@ -456,25 +313,13 @@ class RobofishVectorEnv(VectorEnv):
     (``metadata["autoreset_mode"]`` = ``AutoresetMode.NEXT_STEP``, as Gymnasium's
     ``SyncVectorEnv`` by default).
 
-    Batch path. Each ``step`` runs every fish's task logic (``before_step``, then
-    ``after_step``, ``get_reward``, ``get_observation``, ``get_termination``: the task's
-    own methods on each fish's Physics, in dm_control's ``Environment.step`` order) in
-    Python, but advances the physics of all fish together: the controls of the 10
-    physics sub-steps are recorded from the task's sub-step hook up front (the tail
-    servo references at the end of each sub-step, the ballast references held: the
-    hook only replays what ``before_step`` planned), then ``mujoco.rollout`` steps
-    each fish's own (model, data) pair, ``nthread`` fish at a time on a thread pool
-    (the rollout releases the GIL; the native hydrodynamics callback runs without it).
-    A control step in which MuJoCo warns is rewound and rerun by ``Physics.step``.
-    A fish whose sub-step hook is not the task's own planner (so that its controls could
-    depend on the state within a control step) is stepped by ``Physics.step``'s own
-    sub-step loop instead, with the same task calls around it.
-
-    Cost. The rollout makes the same MuJoCo calls as Physics.step (which also runs the
-    sub-steps in one C call), so one thread gains nothing, and the task code (about 25 %
-    of a step) stays serial. Measured on 2 shared cores (``benchmarks/vector_env.py``, 4
-    fish, 8 runs): 0.90-1.12x (median 1.03) the env steps/s of N single envs on one
-    thread, 0.88-1.11x (median 0.97) on two, the second core mostly taken by other jobs.
+    Each ``step`` runs every fish's own env step (dm_control's ``Environment.step``: the task's
+    ``before_step``, ``Physics.step`` of its 10 sub-steps in one MuJoCo call, the read-outs),
+    one fish after another. A batch path that stepped the fish's physics together through
+    ``mujoco.rollout`` on a thread pool was measured no faster (``benchmarks/README.md``,
+    "Vector env: the batch path against N single envs": 0.88-1.12x the env steps/s of N single envs on 2 shared cores, on one thread
+    or two: the rollout makes the same MuJoCo calls and the task code stays serial), so the
+    fish are stepped as single envs are.
 
     Gymnasium's ``check_env`` takes single envs only (``RobofishEnv`` passes it); this
     class is tested against ``gymnasium.vector.SyncVectorEnv`` over ``RobofishEnv``.
@@ -482,26 +327,14 @@ class RobofishVectorEnv(VectorEnv):
     Args:
         num_envs: number of fish, >= 1.
         max_episode_steps: truncation after this many steps (None: never).
-        batch: False steps every fish's physics by ``Physics.step`` (the sequential path,
-            one fish after another; the same numbers).
-        nthread: threads that step the fish's physics (default 1; None: min(num_envs,
-            os.cpu_count())); always 1 with the Python hydrodynamics callback (it holds the GIL).
-            More threads overlap the physics (about 75 % of a step), not the task code;
-            on the 2-core benchmark machine they did not pay (``benchmarks/README.md``).
         **kwargs: those of :class:`RobofishEnv` (task, task_kwargs, render_mode, ...).
     """
 
-    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None, nthread: int | None = 1,
-                 batch: bool = True, **kwargs) -> None:
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None, **kwargs) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         if max_episode_steps is not None and (not isinstance(max_episode_steps, int) or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be None or an int >= 1, got {max_episode_steps!r}")
-        if nthread is not None and (isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 1):
-            raise ValueError(f"nthread must be None or an int >= 1, got {nthread!r}")
-        if not isinstance(batch, bool):
-            raise ValueError(f"batch must be True or False, got {batch!r}")
-        self.batch = batch
         self.envs = []
         try:
             for _ in range(num_envs):
@@ -520,14 +353,9 @@ class RobofishVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_names = first.observation_names
-        native = all(env.physics.hydro is not None and env.physics.hydro.native for env in self.envs)
-        want = nthread or (os.cpu_count() or 1)
-        self.nthread = max(1, min(want, num_envs)) if native else 1
-        self._pool = ThreadPoolExecutor(self.nthread, thread_name_prefix="robofish-vec") if self.nthread > 1 else None
         self._steps = np.zeros(num_envs, dtype=np.int64)
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._obs = np.zeros((num_envs,) + self.single_observation_space.shape)  # latest observation per fish
-        self._scratch = [None] * num_envs  # per fish: an MjData for the snapshot a rerun rewinds to
 
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
         """Reset the fish; ``seed`` an int (fish i gets seed + i), a list of ints / None, or None.
@@ -578,7 +406,6 @@ class RobofishVectorEnv(VectorEnv):
         rewards = np.zeros(n)
         terminated, truncated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         infos_list: list = [None] * n
-        batch, jobs, errors = [], [], {}
         for i in live:
             env = self.envs[i]
             dm, ph = env.dm_env, env.physics
@@ -586,22 +413,12 @@ class RobofishVectorEnv(VectorEnv):
                 obs[i], rewards[i], terminated[i], truncated[i], infos_list[i] = env.step(a[i])
                 continue
             dm.task.before_step(commands[i], ph)
-            if self.batch and _open_loop_hook(dm.task, ph, dm._n_sub_steps):
-                if self._scratch[i] is None:
-                    self._scratch[i] = mujoco.MjData(ph.model.ptr)
-                jobs.append(_Advance(dm.task, ph, dm._n_sub_steps, self._scratch[i]))
-                batch.append(i)
-            else:  # Physics.step's own sub-step loop, now
-                try:
-                    ph.step(dm._n_sub_steps)
-                except tasks.DivergenceError as exc:
-                    errors[i] = exc
-                out = self._finish_step(env, errors.get(i))
-                obs[i], rewards[i], terminated[i], truncated[i], infos_list[i] = out
-        errors.update(self._advance_all(batch, jobs))
-        for i in batch:
-            out = self._finish_step(self.envs[i], errors.get(i))
-            obs[i], rewards[i], terminated[i], truncated[i], infos_list[i] = out
+            error = None
+            try:
+                ph.step(dm._n_sub_steps)
+            except tasks.DivergenceError as exc:
+                error = exc
+            obs[i], rewards[i], terminated[i], truncated[i], infos_list[i] = self._finish_step(env, error)
         for i in range(n):
             if self._autoreset[i]:
                 obs[i], infos_list[i] = self.envs[i].reset()
@@ -616,26 +433,6 @@ class RobofishVectorEnv(VectorEnv):
         self._autoreset = terminated | truncated
         self._obs[:] = obs
         return obs, rewards, terminated, truncated, infos
-
-    def _advance_all(self, batch: list, jobs: list) -> dict:
-        """Advance the fish in ``batch`` (rollouts, nthread at a time); {index: DivergenceError} of the diverged."""
-        for job in jobs:
-            job.begin()
-        if self._pool is None or len(jobs) < 2:
-            for job in jobs:
-                job.run()
-        else:
-            k = min(self.nthread, len(jobs))
-            chunks = [jobs[j::k] for j in range(k)]
-            for f in [self._pool.submit(lambda c: [job.run() for job in c], c) for c in chunks]:
-                f.result()
-        errors: dict = {}
-        for i, job in zip(batch, jobs):
-            try:
-                job.end()
-            except tasks.DivergenceError as exc:
-                errors[i] = exc
-        return errors
 
     @staticmethod
     def _finish_step(env: RobofishEnv, error) -> tuple:
@@ -667,9 +464,6 @@ class RobofishVectorEnv(VectorEnv):
         return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs) -> None:
-        pool, self._pool = getattr(self, "_pool", None), None
-        if pool is not None:
-            pool.shutdown(wait=True)
         for env in getattr(self, "envs", ()):
             env.close()
 

@@ -196,31 +196,20 @@ def _sync_reference(env_id, n, limit, **kw):
     return gym.vector.SyncVectorEnv([lambda: gym.make(env_id, max_episode_steps=limit, **kw) for _ in range(n)])
 
 
-def _count_batch_steps(monkeypatch):
-    """The control sequences (shapes) of the fish-steps that went through the rollout."""
-    calls = []
-    run = rgym._Advance.run
-    monkeypatch.setattr(rgym._Advance, "run", lambda self: (calls.append(self.controls.shape), run(self))[1])
-    return calls
-
-
-@pytest.mark.parametrize("env_id, nthread, task_kwargs, batch", [
-    ("robofish/Heading-v0", 1, None, True), ("robofish/Track-v0", 2, None, True), ("robofish/Dive-v0", 2, None, True),
-    ("robofish/Swim-v0", 2, {"action": "torque"}, True),  # no sub-step hook: ctrl held, dm_control's own stepping
-    ("robofish/Swim-v0", 1, None, False),  # the sequential path: Physics.step per fish
+@pytest.mark.parametrize("env_id, task_kwargs", [
+    ("robofish/Heading-v0", None), ("robofish/Track-v0", None), ("robofish/Dive-v0", None),
+    ("robofish/Swim-v0", {"action": "torque"}),  # no sub-step hook: ctrl held, dm_control's own stepping
 ])
-def test_vector_env_equals_single_envs(env_id, nthread, task_kwargs, batch, monkeypatch):
-    """make_vec (vector entry point: the batch path, mujoco.rollout) against Gymnasium's SyncVectorEnv of
-    gym.make envs: 3 fish, 20 steps of random actions through two autoresets, the same to 1e-9 (measured: 0)."""
+def test_vector_env_equals_single_envs(env_id, task_kwargs):
+    """make_vec (vector entry point) against Gymnasium's SyncVectorEnv of gym.make envs: 3 fish, 20 steps
+    of random actions through two autoresets, the same to 1e-9 (measured: 0)."""
     n, limit, seed, steps = 3, 7, 21, 20
     kw = {} if task_kwargs is None else {"task_kwargs": task_kwargs}
-    calls = _count_batch_steps(monkeypatch)
-    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=limit,
-                       nthread=nthread, batch=batch, **kw)
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=limit, **kw)
     ref = _sync_reference(env_id, n, limit, **kw)
     try:
         assert isinstance(vec, rgym.RobofishVectorEnv) and isinstance(vec, gym.vector.VectorEnv)
-        assert vec.nthread == nthread and vec.num_envs == n and vec.spec.id == env_id
+        assert vec.num_envs == n and vec.spec.id == env_id
         assert vec.single_observation_space == ref.single_observation_space
         assert vec.single_action_space == ref.single_action_space
         assert vec.observation_space == ref.observation_space and vec.action_space == ref.action_space
@@ -244,9 +233,6 @@ def test_vector_env_equals_single_envs(env_id, nthread, task_kwargs, batch, monk
             truncations += int(trunc.sum())
         assert worst <= 1e-9, worst
         assert truncations == 2 * n
-        # every live fish-step went through the rollout (20 steps, 3 fish, minus the 2 x 3 autoreset steps)
-        nuser = mujoco.mj_stateSize(vec.envs[0].physics.model.ptr, mujoco.mjtState.mjSTATE_USER)
-        assert calls == ([(10, nuser)] * (n * (steps - 2)) if batch else [])
     finally:
         vec.close()
         vec.close()
@@ -255,7 +241,7 @@ def test_vector_env_equals_single_envs(env_id, nthread, task_kwargs, batch, monk
 
 def test_vector_env_divergence_and_autoreset_as_single_envs():
     """A fish that blows up terminates (reward 0, last valid observation, the single env's message and state:
-    MuJoCo warns, so the step is rewound and rerun by Physics.step) and is reset at the next step; the others
+    the Physics reports it) and is reset at the next step; the others
     go on undisturbed, one of them after an edit of its state, all to the bit."""
     n, seed = 3, 4
     vec = rgym.RobofishVectorEnv(n, max_episode_steps=50, task="swim")
@@ -295,10 +281,9 @@ def test_vector_env_divergence_and_autoreset_as_single_envs():
         ref.close()
 
 
-def test_vector_env_steps_a_replaced_substep_hook_through_env_step(monkeypatch):
+def test_vector_env_steps_a_replaced_substep_hook_through_env_step():
     """A sub-step hook other than the task's open-loop planner may read the state within a control step:
-    that fish takes Physics.step's own sub-step loop, the others the batch path."""
-    calls = _count_batch_steps(monkeypatch)
+    it runs at every sub-step of that fish, as in a single env."""
     vec = rgym.RobofishVectorEnv(2, task="heading")
     singles = [rgym.RobofishEnv("heading") for _ in range(2)]
     try:
@@ -316,7 +301,6 @@ def test_vector_env_steps_a_replaced_substep_hook_through_env_step(monkeypatch):
                 o, r, *_ = e.step(a[i])
                 np.testing.assert_array_equal(obs[i], o)
                 assert rew[i] == r
-        assert len(calls) == 2  # fish 1 only
         assert len(hooked) == 2 * 2 * 10  # fish 0 and its twin: every sub-step, at the physics time of each
     finally:
         vec.close()
@@ -326,7 +310,7 @@ def test_vector_env_steps_a_replaced_substep_hook_through_env_step(monkeypatch):
 
 def test_vector_env_api():
     """Seeds (int, list), reset_mask, bad actions leave every fish as it was, fresh output arrays, options."""
-    vec = rgym.RobofishVectorEnv(2, max_episode_steps=3, task="swim", nthread=2)
+    vec = rgym.RobofishVectorEnv(2, max_episode_steps=3, task="swim")
     try:
         with pytest.raises(RuntimeError, match="reset"):
             vec.step(np.zeros((2, 4), np.float32))
@@ -355,10 +339,8 @@ def test_vector_env_api():
     finally:
         vec.close()
     for bad in (0, -1, 1.5, True):
-        with pytest.raises(ValueError, match="nthread"):
-            rgym.RobofishVectorEnv(1, task="swim", nthread=bad)
-    with pytest.raises(ValueError, match="batch"):
-        rgym.RobofishVectorEnv(1, task="swim", batch=1)
+        with pytest.raises(ValueError, match="num_envs"):
+            rgym.RobofishVectorEnv(bad, task="swim")
 
 
 def test_autopilot_action_reproduces_the_dm_policy():
