@@ -418,7 +418,7 @@ def record_video(
     ensure_ffmpeg()
     reader = None
     if trail:
-        from .swim import FishState
+        from .plant import FishState
 
         try:
             reader = FishState(model)
