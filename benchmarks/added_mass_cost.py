@@ -9,7 +9,7 @@ second is the steadier on a machine shared with other work). Bare MuJoCo (no cal
 measured in the same rotation for scale.
 
 ``--profile`` adds where the added mass's time goes, at a swimming state, in CPU µs: the whole
-kernel (``native.added_mass_kernel``, once per implicitfast step) and its parts, ``mj_jac`` +
+kernel (``native.hydro_kernel.added_mass_kernel``, once per implicitfast step) and its parts, ``mj_jac`` +
 ``mj_jacDot`` + ``added_mass_core`` per buoyant geom, ``add_lower_csr`` and ``mj_factorM``,
 each called many times in a compiled (numba) loop.
 
@@ -28,6 +28,7 @@ import numpy as np
 from mujoco import rollout
 
 from robofish_mj import hydro, native
+from robofish_mj.native import hydro_kernel
 from robofish_mj import model as fishmodel
 from robofish_mj.commands.bench import _rollout_setup, machine
 from robofish_mj.params import DEFAULT
@@ -86,7 +87,8 @@ def _compiled_loops():
     """numba loops that call the kernel and each of its parts n times (no Python between calls)."""
     import numba
 
-    from robofish_mj.native import _call_passive, _call_ptr5_int, add_lower_csr, added_mass_core, added_mass_kernel
+    from robofish_mj.native._ffi import call_passive, call_ptr5_int
+    from robofish_mj.native.hydro_kernel import add_lower_csr, added_mass_core, added_mass_kernel
 
     @numba.njit
     def kernel(n, m, d, iprm, fprm, fns):
@@ -96,7 +98,7 @@ def _compiled_loops():
     @numba.njit
     def jac(n, fn, m, d, jacs, point, b):  # mj_jac or mj_jacDot, by address
         for _ in range(n):
-            _call_ptr5_int(fn, m, d, jacs[0].ctypes.data, jacs[1].ctypes.data, point.ctypes.data, b)
+            call_ptr5_int(fn, m, d, jacs[0].ctypes.data, jacs[1].ctypes.data, point.ctypes.data, b)
 
     @numba.njit
     def core(n, jacs, xm, mass, inertia, qvel, kirchhoff, A, f):
@@ -111,18 +113,18 @@ def _compiled_loops():
     @numba.njit
     def factor(n, fn, m, d):  # mj_factorM(m, d)
         for _ in range(n):
-            _call_passive(fn, m, d)
+            call_passive(fn, m, d)
 
     return kernel, jac, core, csr, factor
 
 
 def _table_views(m):
     """The native table's integer and float parameter arrays of model m (installed)."""
-    for i in range(int(native._HEAD[0])):
-        row = native._TABLE[i]
+    for i in range(int(hydro_kernel._HEAD[0])):
+        row = hydro_kernel._TABLE[i]
         if row[0] == m._address:
-            iprm = np.ctypeslib.as_array((ctypes.c_int64 * native.NI).from_address(int(row[1])))
-            fprm = np.ctypeslib.as_array((ctypes.c_double * native.NF).from_address(int(row[2])))
+            iprm = np.ctypeslib.as_array((ctypes.c_int64 * hydro_kernel.NI).from_address(int(row[1])))
+            fprm = np.ctypeslib.as_array((ctypes.c_double * hydro_kernel.NF).from_address(int(row[2])))
             return iprm, fprm
     raise RuntimeError("model not in the native table: install hydro with native=True first")
 
@@ -130,7 +132,7 @@ def _table_views(m):
 def profile(*, n: int = 20000) -> dict:
     """CPU µs of the added-mass kernel and of its parts at a swimming state (one thread).
 
-    Each is called n times in a compiled loop (best of 5): the whole ``native.added_mass_kernel``
+    Each is called n times in a compiled loop (best of 5): the whole ``native.hydro_kernel.added_mass_kernel``
     (once per implicitfast step), and per buoyant geom ``mj_jac``, ``mj_jacDot`` and
     ``added_mass_core``, then ``add_lower_csr`` and ``mj_factorM`` once.
 
@@ -148,8 +150,8 @@ def profile(*, n: int = 20000) -> dict:
         mujoco.mj_setState(m, d, states[0, -1], mujoco.mjtState.mjSTATE_FULLPHYSICS)
         mujoco.mj_forward(m, d)
         iprm, fprm = _table_views(m)
-        fns = native._HEAD[2:].copy()
-        f_jac, f_jacdot, f_factor = (int(fns[native._LIB_FUNCTIONS.index(k)]) for k in ("mj_jac", "mj_jacDot", "mj_factorM"))
+        fns = hydro_kernel._HEAD[2:].copy()
+        f_jac, f_jacdot, f_factor = (int(fns[hydro_kernel._LIB_FUNCTIONS.index(k)]) for k in ("mj_jac", "mj_jacDot", "mj_factorM"))
         ma, da = m._address, d._address
         M0 = d.M.copy()
         kernel = _cpu_us(lambda k: loop_kernel(k, ma, da, iprm, fprm, fns), n)  # adds to M each call

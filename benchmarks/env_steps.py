@@ -9,7 +9,7 @@ drifts from one minute to the next, so only ratios within a round count):
 * physics, Python loop: the same model with the same hydrodynamics callback installed, from the
   same initial state, the same controls (the rows the env planned, recorded in a first episode),
   for the same simulated time: ``ctrl[:] = row; mujoco.mj_step(m, d)`` per physics step;
-* physics, native block: the same, the rows written from C by ``native_control.BlockControl``
+* physics, native block: the same, the rows written from C by ``native.block.BlockControl``
   during ``mujoco.mj_step(m, d, n_sub)`` per control step (no Python per physics step);
 * bare physics: the Python loop after ``env.close()`` (no callback: context only);
 * env + autopilot policy (``--autopilot``): ``tasks.run(env, tasks.autopilot_policy(env))``.
@@ -73,7 +73,7 @@ def loop_wall(m, data0, plan: np.ndarray) -> float:
 
 def block_wall(m, data0, plan: np.ndarray, n_sub: int) -> float:
     """Wall seconds of mj_step(m, d, n_sub) per control step, the rows written from C (BlockControl)."""
-    from robofish_mj.native_control import BlockControl
+    from robofish_mj.native.block import BlockControl
 
     d = copy.copy(data0)
     with BlockControl(m, d, np.arange(m.nu), max_rows=n_sub) as block:

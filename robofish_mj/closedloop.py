@@ -21,12 +21,14 @@ from typing import Callable
 
 import numpy as np
 
-from . import hydro, native_control, native_loop, taildrive
+from . import hydro, taildrive
 from . import model as fishmodel
 from .control.autopilot import Autopilot, AutopilotConfig, Command, Measurement
 from .control.filters import BEAT_WINDOW, AttitudeFilter
 from .control.speed_map import speed_to_drive
 from .model import NED_FLIP
+from .native import block as native_control
+from .native import loop_kernel as native_loop
 from .params import DEFAULT, FishParams
 from .swim import DivergenceError, FishState, check_advanced, check_finite
 from .trajectory import Trajectory
@@ -172,10 +174,10 @@ class ClosedLoop:
                 the rest of the run is stepped afterwards.
             native: None or True (default) = the fastest path numba allows: ``"loop"`` where it
                 applies, else ``"block"``; ``"loop"`` = whole stretches of autopilot samples and
-                physics steps in machine code (``robofish_mj.native_loop``: the same laws compiled,
+                physics steps in machine code (``robofish_mj.native.loop_kernel``: the same laws compiled,
                 ~3x faster than "block"; needs the native hydrodynamics callback); ``"block"`` =
                 Python samples the autopilot, each period's steps run in C
-                (``robofish_mj.native_control``); False = the per-step Python loop (the reference).
+                (``robofish_mj.native.block``); False = the per-step Python loop (the reference).
                 All give the same result to round-off (tests/test_native.py). With a Python
                 ``mjcb_control`` installed, the default is the per-step loop. In "loop", set-point
                 callables (``Autopilot.hold``) are evaluated ahead, for up to 1 s of samples at a time:
@@ -332,7 +334,7 @@ def _drive_in_range(cfg: AutopilotConfig) -> bool:
 
 
 class _CompiledStretch:
-    """Runs stretches of a ClosedLoop's samples in :func:`robofish_mj.native_loop.run_samples`.
+    """Runs stretches of a ClosedLoop's samples in :func:`robofish_mj.native.loop_kernel.run_samples`.
 
     Copies the autopilot's and the attitude filter's memory in and out around each
     stretch, so the Python objects stay the state of record (a stretch may be followed

@@ -14,12 +14,15 @@ import math
 
 import numpy as np
 
-# The scalar cores and the libmujoco handle are shared with the numba callback (robofish_mj.native),
-# so they live one level down, in hydro_core; re-exported here as part of this module's interface.
+# The scalar cores, the libmujoco handle and mjData's field offsets are shared with the numba callback
+# (robofish_mj.native), so they live one level down, in hydro_core; re-exported here as part of this
+# module's interface.
 from .hydro_core import (  # noqa: F401
+    DATA_FIELDS,
     LAST_SIZE,
     add_lower_csr,
     added_mass_core,
+    data_field_offsets,
     fin_forces_core,
     fin_normal_force_core,
     lighthill_coefficients,
@@ -234,54 +237,6 @@ from contextlib import contextmanager
 
 _CALLBACK_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
-# mjData fields the callback reads or writes, with their row width.
-DATA_FIELDS = (
-    ("qfrc_passive", 1), ("site_xpos", 3), ("site_xmat", 9), ("geom_xpos", 3), ("xmat", 9), ("qvel", 1), ("M", 1),
-)
-
-def data_field_offsets(model) -> dict[str, int]:
-    """Byte offsets inside mjData of the pointer fields in DATA_FIELDS, ``qpos`` and ``ctrl``, and of ``time``.
-
-    Found by scanning a template MjData for each array's address (and for a
-    marker value written into ``time``); the struct layout is the same for every
-    mjData of this MuJoCo build.
-    """
-    import struct
-
-    import mujoco
-
-    key = bool(model.nu)  # the layout is the build's; only ``ctrl`` depends on the model (absent when nu = 0)
-    if key in _OFFSETS:
-        return dict(_OFFSETS[key])
-    d = mujoco.MjData(model)
-    base = d._address
-    wanted = {name: getattr(d, name).ctypes.data for name, _ in DATA_FIELDS}
-    wanted["qpos"] = d.qpos.ctypes.data
-    if model.nu:
-        wanted["ctrl"] = d.ctrl.ctypes.data
-    d.time = 7.0e11 + 0.123456789  # a marker no other header word holds
-    wanted["time"] = struct.unpack("<Q", struct.pack("<d", d.time))[0]
-    found: dict[str, int] = {}
-    off, chunk = 0, 64
-    limit = 1 << 22  # 4 MiB: far beyond mjData's header
-    while len(found) < len(wanted) and off < limit:
-        words = (ctypes.c_uint64 * chunk).from_address(base + off)
-        for i, value in enumerate(words):
-            for name, addr in wanted.items():
-                if value == addr and name not in found:
-                    found[name] = off + 8 * i
-        off += 8 * chunk
-    missing = set(wanted) - set(found)
-    if missing:
-        raise RuntimeError(f"could not locate mjData fields {sorted(missing)}; unsupported MuJoCo build")
-    # ``buffer`` is the pointer stored just before ``arena`` before ``qpos``; we
-    # validate cached views with the qpos pointer itself.
-    del d
-    _OFFSETS[key] = dict(found)
-    return found
-
-
-_OFFSETS: dict[bool, dict[str, int]] = {}
 
 
 class Hydro:
@@ -499,7 +454,7 @@ def _want_native(native) -> bool:
     if native is None:
         return nat.available()
     if native:
-        nat._require()
+        nat.require()
         return True
     return False
 

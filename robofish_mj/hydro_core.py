@@ -1,7 +1,7 @@
-"""The scalar cores of the hydrodynamic force laws, and the libmujoco handle the callbacks call.
+"""The scalar cores of the hydrodynamic force laws, the libmujoco handle the callbacks call, mjData's offsets.
 
 Shared by the two passive callbacks: the Python one (:class:`robofish_mj.hydro.Hydro`) runs these
-functions as they are, the native one (:mod:`robofish_mj.native`) compiles the same source with
+functions as they are, the native one (:mod:`robofish_mj.native.hydro_kernel`) compiles the same source with
 numba, so each force law has one implementation (ARCHITECTURE rule 12). Plain float arithmetic
 (math + indexing only); the array-level laws and the frames are in :mod:`robofish_mj.hydro`.
 No mujoco import at module level.
@@ -23,6 +23,8 @@ __all__ = [
     "fin_normal_force_core",
     "lighthill_coefficients",
     "mujoco_library",
+    "DATA_FIELDS",
+    "data_field_offsets",
 ]
 
 LAST_SIZE = 13  # length of Hydro.last: fin_forces_core's 11-entry read-out, evaluations, evaluations the limiter capped
@@ -256,3 +258,54 @@ def mujoco_library():
         lib.mj_factorM.restype = None
         _lib = lib
     return _lib
+
+
+# mjData fields the callback reads or writes, with their row width.
+DATA_FIELDS = (
+    ("qfrc_passive", 1), ("site_xpos", 3), ("site_xmat", 9), ("geom_xpos", 3), ("xmat", 9), ("qvel", 1), ("M", 1),
+)
+
+
+def data_field_offsets(model) -> dict[str, int]:
+    """Byte offsets inside mjData of the pointer fields in DATA_FIELDS, ``qpos`` and ``ctrl``, and of ``time``.
+
+    Found by scanning a template MjData for each array's address (and for a
+    marker value written into ``time``); the struct layout is the same for every
+    mjData of this MuJoCo build.
+    """
+    import struct
+
+    import mujoco
+
+    key = bool(model.nu)  # the layout is the build's; only ``ctrl`` depends on the model (absent when nu = 0)
+    if key in _OFFSETS:
+        return dict(_OFFSETS[key])
+    d = mujoco.MjData(model)
+    base = d._address
+    wanted = {name: getattr(d, name).ctypes.data for name, _ in DATA_FIELDS}
+    wanted["qpos"] = d.qpos.ctypes.data
+    if model.nu:
+        wanted["ctrl"] = d.ctrl.ctypes.data
+    d.time = 7.0e11 + 0.123456789  # a marker no other header word holds
+    wanted["time"] = struct.unpack("<Q", struct.pack("<d", d.time))[0]
+    found: dict[str, int] = {}
+    off, chunk = 0, 64
+    limit = 1 << 22  # 4 MiB: far beyond mjData's header
+    while len(found) < len(wanted) and off < limit:
+        words = (ctypes.c_uint64 * chunk).from_address(base + off)
+        for i, value in enumerate(words):
+            for name, addr in wanted.items():
+                if value == addr and name not in found:
+                    found[name] = off + 8 * i
+        off += 8 * chunk
+    missing = set(wanted) - set(found)
+    if missing:
+        raise RuntimeError(f"could not locate mjData fields {sorted(missing)}; unsupported MuJoCo build")
+    # ``buffer`` is the pointer stored just before ``arena`` before ``qpos``; we
+    # validate cached views with the qpos pointer itself.
+    del d
+    _OFFSETS[key] = dict(found)
+    return found
+
+
+_OFFSETS: dict[bool, dict[str, int]] = {}

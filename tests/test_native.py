@@ -78,7 +78,7 @@ def test_native_chosen_automatically_and_restored(m):
 
 
 def test_native_required_without_numba(m, monkeypatch):
-    monkeypatch.setattr(native, "numba", None)
+    monkeypatch.setattr(native._ffi, "numba", None)
     with pytest.raises(RuntimeError, match="numba"):
         with hydro.installed(m, native=True):
             pass
@@ -151,8 +151,9 @@ def test_batch_matches_swim():
 
 
 def test_block_control_equals_the_per_step_loop():
-    """ClosedLoop.run in C blocks (native_control) = the per-step Python loop, to round-off."""
-    from robofish_mj import closedloop, native_control
+    """ClosedLoop.run in C blocks (native.block) = the per-step Python loop, to round-off."""
+    from robofish_mj import closedloop
+    from robofish_mj.native import block as native_control
     from robofish_mj.control.paths import p2
     from robofish_mj.control.tracking import track_config
 
@@ -172,7 +173,7 @@ def test_block_control_equals_the_per_step_loop():
     assert mujoco.get_mjcb_control() is None
 
 
-# --- the compiled closed loop (robofish_mj.native_loop) ---------------------------------------
+# --- the compiled closed loop (robofish_mj.native.loop_kernel) --------------------------------
 
 def _tracking_loop(path, *, config=None):
     from robofish_mj import closedloop
@@ -240,7 +241,8 @@ def test_compiled_loop_set_points_and_continuation():
 
 
 def test_compiled_loop_is_the_default_and_faster_path_choice():
-    from robofish_mj import closedloop, native_loop
+    from robofish_mj import closedloop
+    from robofish_mj.native import loop_kernel as native_loop
     from robofish_mj.control.paths import p2
 
     assert native_loop.available()
@@ -276,7 +278,7 @@ def test_compiled_loop_blow_up_names_time_and_cause():
 
 def test_step_times_are_mujocos_clock():
     """step_times predicts d.time bit for bit (the compiled loop checks its sample clock against it)."""
-    from robofish_mj import native_loop
+    from robofish_mj.native import loop_kernel as native_loop
 
     m = fishmodel.load()
     d = mujoco.MjData(m)

@@ -590,7 +590,7 @@ def _episode(name, legacy, monkeypatch, *, fast, steps=25, inject=None):
 def test_block_step_equals_per_substep_path(name, legacy, monkeypatch):
     """Physics.step's one-call control step (BlockControl writes the plan's rows from C) gives the
     per-sub-step hook path's observations, rewards, drive phase and state to the bit."""
-    from robofish_mj import native_control
+    from robofish_mj.native import block as native_control
 
     if not native_control.available():
         pytest.skip("numba missing: only the per-step path exists")

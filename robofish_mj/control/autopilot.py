@@ -313,7 +313,7 @@ class Autopilot:
         A channel given None runs open loop and holds its current output (u0
         after a reset): e.g. ``hold(speed=0.2)`` for a speed step, ``hold(speed=0.2,
         yaw=math.radians(20))`` for a yaw step (D15). A function must depend on t alone: a
-        compiled closed loop (robofish_mj.native_loop) evaluates it ahead of the simulation.
+        compiled closed loop (robofish_mj.native.loop_kernel) evaluates it ahead of the simulation.
         """
         given = {"speed": speed, "yaw": yaw, "pitch": pitch, "roll": roll}
         for name, value in given.items():
@@ -375,7 +375,7 @@ class Autopilot:
         self._next_sample = self._t0 + k * ts
         self._t_last = t
 
-    # --- memory, for a compiled loop (robofish_mj.native_loop) ------------------------
+    # --- memory, for a compiled loop (robofish_mj.native.loop_kernel) -----------------
     def memory(self) -> tuple[np.ndarray, np.ndarray, int]:
         """(rlc (4, 4), speed buffer (n, 1), speed count): the controllers' [u, e_prev, S, saturated]
         in CHANNELS order (a copy) and the speed filter's ring buffer (the array itself) and count."""

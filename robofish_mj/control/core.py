@@ -3,7 +3,7 @@
 Plain ``math`` on floats (and in-place updates of small float arrays), no numpy
 array creation and no objects, so that the same source runs interpreted (the
 Python autopilot, :mod:`robofish_mj.control.autopilot`, the reference) and
-compiled with ``numba.njit`` (the native closed loop, :mod:`robofish_mj.native_loop`),
+compiled with ``numba.njit`` (the native closed loop, :mod:`robofish_mj.native.loop_kernel`),
 as :mod:`robofish_mj.hydro`'s force cores do for the hydrodynamics (ARCHITECTURE rule 12).
 
 Frames and units as in :mod:`robofish_mj.control.guidance` (NED, m, rad) and

@@ -15,7 +15,7 @@ pieces of plumbing that belong to the simulated world, not to a task:
   into ``ctrl`` itself. When the hook's controls for the coming steps are known
   in advance, the Task also sets ``substep_plan`` (see :class:`SubstepPlan`):
   ``step(n)`` then runs the n steps in one MuJoCo call, the planned ctrl rows
-  written from C by ``robofish_mj.native_control.BlockControl`` (the same
+  written from C by ``robofish_mj.native.block.BlockControl`` (the same
   controls at the same steps, so the same trajectory to the bit), with no
   Python per sub-step. A step that meets a MuJoCo warning is rewound and
   rerun through the hook, one step at a time, so a divergence is reported
@@ -111,7 +111,7 @@ class Physics(dm_mujoco.Physics):
     _state: FishState | None = None
     substep_control = None  # callable(physics) -> None, run before each physics step; set by a Task
     substep_plan = None  # a SubstepPlan for substep_control (its rows known ahead), or None; set by a Task
-    _block = None  # native_control.BlockControl of this model / data (built on first use)
+    _block = None  # native.block.BlockControl of this model / data (built on first use)
     _block_ok: bool | None = None  # whether the native block stepping is available (numba)
     _diverged_at: float | None = None  # s, time of the step after which MuJoCo reset a bad state
 
@@ -230,14 +230,14 @@ class Physics(dm_mujoco.Physics):
     def _block_control(self, nrow: int):
         """The BlockControl of this model / data (all actuators), or None without numba."""
         if self._block_ok is None:
-            from .. import native_control
+            from ..native import block as native_control
 
             type(self)._block_ok = native_control.available()
         if not self._block_ok:
             return None
         b = self._block
         if b is None or b.buf.shape[0] < nrow:
-            from ..native_control import BlockControl
+            from ..native.block import BlockControl
 
             m = self.model.ptr
             b = self._block = BlockControl(m, self.data.ptr, np.arange(m.nu), max_rows=max(64, nrow))

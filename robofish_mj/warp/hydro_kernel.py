@@ -1,7 +1,7 @@
 """Added mass, buoyancy and the caudal-fin forces as Warp kernels: MuJoCo Warp's passive callback.
 
 The same laws as :mod:`robofish_mj.hydro` (the reference) and its numba twin
-:mod:`robofish_mj.native`, evaluated for every world of a batch at once:
+:mod:`robofish_mj.native.hydro_kernel`, evaluated for every world of a batch at once:
 
 * added mass (``hydro.added_mass_table``'s coefficients, ``hydro.added_mass_core``'s
   equations): J^T M_A J into the mass matrix ``M`` (which MuJoCo Warp factors after the
@@ -40,7 +40,7 @@ from mujoco_warp._src.support import jac_dof, jac_dot_dof
 
 __all__ = ["NOUT", "NREADOUT", "WarpHydro", "fin_forces", "fin_lift", "lighthill_coefficients", "evaluate_fin_forces", "added_mass_wrench"]
 
-MAX_BUOY = 16  # buoyant geoms per fish, as robofish_mj.native
+MAX_BUOY = 16  # buoyant geoms per fish, as robofish_mj.native.hydro_kernel
 NOUT = 11  # fin read-out of one evaluation: the layout of hydro.fin_forces_core's ``out``
 NREADOUT = NOUT + 2  # per world: that, then the limiter counters of hydro.Hydro.last (evaluations, capped ones)
 vec5 = wp.types.vector(length=5, dtype=float)

@@ -13,7 +13,7 @@ model in the process):
 
 * ``apply_kernel(m, d, iprm, fprm, out, fns)`` -- ``njit(cache=True)``:
   reads mjData's arrays through raw pointers at the byte offsets of
-  :func:`robofish_mj.hydro.data_field_offsets`, calls libmujoco's
+  :func:`robofish_mj.hydro_core.data_field_offsets`, calls libmujoco's
   ``mj_applyFT`` / ``mj_objectVelocity`` / ``mj_jacSite`` / ``mj_solveM``
   (the effective mass of the stability limiter) through their addresses (passed in, so
   the machine code holds no process-specific constant and can be cached on disk).
@@ -36,14 +36,32 @@ stack-local scratch, so one model may be stepped from several threads at once
 from __future__ import annotations
 
 import ctypes
-import types as pytypes
 from pathlib import Path
 
 import numpy as np
 
-from . import hydro_core
+from .. import hydro_core
+from ._ffi import drop_stale_cache, numba, require
 
-__all__ = ["available", "CAPACITY", "callback", "register", "unregister", "set_fallback", "kernel_args", "drop_stale_cache"]
+if numba is not None:
+    from numba import types as nbt
+
+    from ._ffi import (
+        as_voidptr,
+        call_applyft,
+        call_jacsite,
+        call_objvel,
+        call_passive,
+        call_ptr5_int,
+        call_solvem,
+        jit_same_source,
+        load_i64,
+        ptr_as_int,
+        publish,
+        symbol_address,
+    )
+
+__all__ = ["CAPACITY", "callback", "callback_address", "register", "unregister", "set_fallback", "kernel_args"]
 
 CAPACITY = 256  # models registered at once (natively) in one process
 
@@ -74,219 +92,16 @@ _TABLE = np.zeros((CAPACITY, 4), dtype=np.int64)
 _HEAD = np.zeros(2 + len(_LIB_FUNCTIONS), dtype=np.int64)
 
 
-try:  # numba is optional (pip install 'robofish-mj[fast]')
-    import numba
-    from llvmlite import ir
-    from numba import types as nbt
-    from numba.core import cgutils
-    from numba.extending import intrinsic
-except ImportError:  # pragma: no cover - exercised where numba is absent
-    numba = None
-
-
-def available() -> bool:
-    """True if numba can be imported (the native path is usable)."""
-    return numba is not None
-
-
-def _require() -> None:
-    if numba is None:
-        raise RuntimeError("the native hydrodynamics callback needs numba: pip install 'robofish-mj[fast]' (or numba>=0.60)")
-
-
-def drop_stale_cache(stamp_name: str, sources, functions) -> None:
-    """Forget numba's cached machine code of ``functions`` when one of ``sources`` changed since.
-
-    numba checks only the timestamp of the file that defines a cached function,
-    so a kernel would keep running an old version of a core it calls from another
-    file (apply_kernel in native.py calls hydro_core.py's fin_forces_core). A stamp of all
-    the sources, kept in numba's own cache folder (in-tree ``__pycache__``, the per-user
-    cache or ``NUMBA_CACHE_DIR``, as numba's locator chooses), decides; stale indexes are
-    emptied through numba's cache objects, wherever they live. Call it before the
-    functions first run.
-
-    Args:
-        stamp_name: file name of the stamp.
-        sources: the source files (Paths) the kernels are compiled from.
-        functions: the cached functions (Python functions, or numba dispatchers: their ``py_func``).
-    """
-    import hashlib
-
-    from numba.core.caching import FunctionCache
-
-    try:
-        caches = [FunctionCache(getattr(f, "py_func", f)) for f in functions]
-        digest = hashlib.sha256(b"".join(Path(f).read_bytes() for f in sources)).hexdigest()
-        stamp = Path(caches[0].cache_path) / stamp_name
-        if stamp.is_file() and stamp.read_text() == digest:
-            return
-        for c in caches:
-            c.flush()
-        stamp.parent.mkdir(parents=True, exist_ok=True)
-        stamp.write_text(digest)
-    except (OSError, RuntimeError):
-        pass  # no writable cache (numba then does not cache either)
-
-
 if numba is not None:
-    # Module-level definitions so that numba's on-disk cache (cache=True) finds them
-    # again in the next process: closures would miss it every time.
-    _I64 = ir.IntType(64)
-    _I32 = ir.IntType(32)
-    _VP = cgutils.voidptr_t
-
-    @intrinsic
-    def _load_i64(typingctx, addr):
-        """*(int64 *) addr."""
-        sig = nbt.int64(nbt.int64)
-
-        def codegen(context, builder, signature, args):
-            return builder.load(builder.inttoptr(args[0], _I64.as_pointer()))
-
-        return sig, codegen
-
-    @intrinsic
-    def _as_voidptr(typingctx, addr):
-        """(void *) addr."""
-        sig = nbt.voidptr(nbt.int64)
-
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], _VP)
-
-        return sig, codegen
-
-    @intrinsic
-    def _ptr_as_int(typingctx, ptr):
-        """(int64) ptr."""
-        sig = nbt.int64(nbt.voidptr)
-
-        def codegen(context, builder, signature, args):
-            return builder.ptrtoint(args[0], _I64)
-
-        return sig, codegen
-
-    @intrinsic
-    def _call_applyft(typingctx, fn, m, d, force, torque, point, body, qfrc):
-        """mj_applyFT(m, d, force, torque, point, body, qfrc_target) through its address fn."""
-        sig = nbt.void(*([nbt.int64] * 8))
-
-        def codegen(context, builder, signature, args):
-            fnty = ir.FunctionType(ir.VoidType(), [_VP, _VP, _VP, _VP, _VP, _I32, _VP])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            ptrs = [builder.inttoptr(x, _VP) for x in args[1:6]]
-            builder.call(f, ptrs + [builder.trunc(args[6], _I32), builder.inttoptr(args[7], _VP)])
-            return context.get_dummy_value()
-
-        return sig, codegen
-
-    @intrinsic
-    def _call_objvel(typingctx, fn, m, d, objtype, objid, res, local):
-        """mj_objectVelocity(m, d, objtype, objid, res, flg_local) through its address fn."""
-        sig = nbt.void(*([nbt.int64] * 7))
-
-        def codegen(context, builder, signature, args):
-            fnty = ir.FunctionType(ir.VoidType(), [_VP, _VP, _I32, _I32, _VP, _I32])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            a = args
-            builder.call(f, [builder.inttoptr(a[1], _VP), builder.inttoptr(a[2], _VP), builder.trunc(a[3], _I32),
-                             builder.trunc(a[4], _I32), builder.inttoptr(a[5], _VP), builder.trunc(a[6], _I32)])
-            return context.get_dummy_value()
-
-        return sig, codegen
-
-    @intrinsic
-    def _call_ptr4_int(typingctx, fn, a, b, c, e, n):
-        """A void f(void*, void*, void*, void*, int) through its address fn: mj_jacSite(m, d, jacp,
-        jacr, site) (jacr 0 = NULL) and mj_solveM(m, d, x, y, n) share this signature."""
-        sig = nbt.void(*([nbt.int64] * 6))
-
-        def codegen(context, builder, signature, args):
-            fnty = ir.FunctionType(ir.VoidType(), [_VP, _VP, _VP, _VP, _I32])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            ptrs = [builder.inttoptr(x, _VP) for x in args[1:5]]
-            builder.call(f, ptrs + [builder.trunc(args[5], _I32)])
-            return context.get_dummy_value()
-
-        return sig, codegen
-
-    _call_jacsite = _call_solvem = _call_ptr4_int
-
-    @intrinsic
-    def _call_ptr5_int(typingctx, fn, a, b, c, e, g, n):
-        """A void f(void*, void*, void*, void*, void*, int) through its address fn: mj_jac and
-        mj_jacDot (m, d, jacp, jacr, point, body)."""
-        sig = nbt.void(*([nbt.int64] * 7))
-
-        def codegen(context, builder, signature, args):
-            fnty = ir.FunctionType(ir.VoidType(), [_VP, _VP, _VP, _VP, _VP, _I32])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            ptrs = [builder.inttoptr(x, _VP) for x in args[1:6]]
-            builder.call(f, ptrs + [builder.trunc(args[6], _I32)])
-            return context.get_dummy_value()
-
-        return sig, codegen
-
-    @intrinsic
-    def _call_passive(typingctx, fn, m, d):
-        """A passive callback void(const mjModel *, mjData *) through its address fn."""
-        sig = nbt.void(nbt.int64, nbt.int64, nbt.int64)
-
-        def codegen(context, builder, signature, args):
-            fnty = ir.FunctionType(ir.VoidType(), [_VP, _VP])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            builder.call(f, [builder.inttoptr(args[1], _VP), builder.inttoptr(args[2], _VP)])
-            return context.get_dummy_value()
-
-        return sig, codegen
-
-    def symbol_address(name: str):
-        """An intrinsic returning the address of the process symbol ``name`` (see :func:`publish`).
-
-        The compiled code refers to the symbol by name (a relocation the loader resolves
-        in every process), not to a number: functions using it can be cached on disk.
-        """
-
-        @intrinsic
-        def address(typingctx):
-            sig = nbt.int64()
-
-            def codegen(context, builder, signature, args):
-                mod = builder.module
-                try:
-                    gv = mod.get_global(name)
-                except KeyError:
-                    gv = ir.GlobalVariable(mod, _I64, name=name)
-                    gv.linkage = "external"
-                return builder.ptrtoint(gv, _I64)
-
-            return sig, codegen
-
-        return address
-
-    def publish(name: str, array: np.ndarray) -> None:
-        """Make ``array``'s buffer the process symbol ``name`` (before any code using it is loaded)."""
-        from llvmlite import binding
-
-        binding.add_symbol(name, int(array.ctypes.data))
-
     publish("robofish_native_table", _TABLE)
     publish("robofish_native_head", _HEAD)
     _table_address = symbol_address("robofish_native_table")
     _head_address = symbol_address("robofish_native_head")
 
-    def _jit_same_source(fn, **callees):
-        """numba.njit of ``fn``'s own code, with the global names in ``callees`` bound to
-        jitted functions: the Python function (the reference) is left as it is."""
-        glb = dict(fn.__globals__)
-        glb.update(callees)
-        clone = pytypes.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__, fn.__closure__)
-        clone.__qualname__, clone.__module__, clone.__doc__ = fn.__qualname__, fn.__module__, fn.__doc__
-        return numba.njit(cache=True)(clone)
-
     # The cores of hydro_core, compiled from their own source (one implementation of each law).
     fin_normal_force_core = numba.njit(cache=True)(hydro_core.fin_normal_force_core)
     lighthill_coefficients = numba.njit(cache=True)(hydro_core.lighthill_coefficients)
-    fin_forces_core = _jit_same_source(
+    fin_forces_core = jit_same_source(
         hydro_core.fin_forces_core, fin_normal_force_core=fin_normal_force_core, lighthill_coefficients=lighthill_coefficients
     )
 
@@ -300,11 +115,11 @@ if numba is not None:
         nv = iprm[I_NV]
         nc = iprm[I_NC]
         nb = iprm[I_NBUOY]
-        qfrc = numba.carray(_as_voidptr(_load_i64(d + iprm[I_QFRC])), (nv,), np.float64)
-        qvel = numba.carray(_as_voidptr(_load_i64(d + iprm[I_QVEL])), (nv,), np.float64)
-        M = numba.carray(_as_voidptr(_load_i64(d + iprm[I_M])), (nc,), np.float64)
-        geom_xpos = _load_i64(d + iprm[I_GEOM_XPOS])
-        xmat = _load_i64(d + iprm[I_XMAT])
+        qfrc = numba.carray(as_voidptr(load_i64(d + iprm[I_QFRC])), (nv,), np.float64)
+        qvel = numba.carray(as_voidptr(load_i64(d + iprm[I_QVEL])), (nv,), np.float64)
+        M = numba.carray(as_voidptr(load_i64(d + iprm[I_M])), (nc,), np.float64)
+        geom_xpos = load_i64(d + iprm[I_GEOM_XPOS])
+        xmat = load_i64(d + iprm[I_XMAT])
         jacs = np.zeros((4, 3, nv))
         A = np.zeros((nv, nv))
         f = np.zeros(nv)
@@ -312,17 +127,17 @@ if numba is not None:
         for k in range(nb):
             g = iprm[I_GEOMS + k]
             b = iprm[I_GEOMS + nb + k]
-            gp = numba.carray(_as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
+            gp = numba.carray(as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
             point[0], point[1], point[2] = gp[0], gp[1], gp[2]
-            _call_ptr5_int(fns[4], m, d, jacs[0].ctypes.data, jacs[1].ctypes.data, point.ctypes.data, b)
-            _call_ptr5_int(fns[5], m, d, jacs[2].ctypes.data, jacs[3].ctypes.data, point.ctypes.data, b)
-            xm = numba.carray(_as_voidptr(xmat + 72 * b), (9,), np.float64)
+            call_ptr5_int(fns[4], m, d, jacs[0].ctypes.data, jacs[1].ctypes.data, point.ctypes.data, b)
+            call_ptr5_int(fns[5], m, d, jacs[2].ctypes.data, jacs[3].ctypes.data, point.ctypes.data, b)
+            xm = numba.carray(as_voidptr(xmat + 72 * b), (9,), np.float64)
             base = F_ADDED + 6 * k
             added_mass_core(jacs[0], jacs[1], jacs[2], jacs[3], xm, fprm[base:base + 3], fprm[base + 3:base + 6],
                             qvel, iprm[I_KIRCHHOFF + k] != 0, A, f)
         add_lower_csr(M, A, iprm[I_M_ROWADR:I_M_ROWADR + nv], iprm[I_M_ROWNNZ:I_M_ROWNNZ + nv],
                       iprm[I_M_COLIND:I_M_COLIND + nc])
-        _call_passive(fns[6], m, d)  # mj_factorM(m, d): void(m, d), the same signature
+        call_passive(fns[6], m, d)  # mj_factorM(m, d): void(m, d), the same signature
         for i in range(nv):
             qfrc[i] += f[i]
 
@@ -332,10 +147,10 @@ if numba is not None:
         jac = np.zeros(3 * nv)
         a = np.zeros(nv)
         x = np.zeros(nv)
-        _call_jacsite(f_jacsite, m, d, jac.ctypes.data, 0, site)
+        call_jacsite(f_jacsite, m, d, jac.ctypes.data, 0, site)
         for j in range(nv):
             a[j] = nx * jac[j] + ny * jac[nv + j] + nz * jac[2 * nv + j]
-        _call_solvem(f_solvem, m, d, x.ctypes.data, a.ctypes.data, 1)
+        call_solvem(f_solvem, m, d, x.ctypes.data, a.ctypes.data, 1)
         return 1.0 / max(np.dot(a, x), 1e-12)
 
 
@@ -349,11 +164,11 @@ if numba is not None:
         """
         if iprm[I_ADDED_MASS] != 0:
             added_mass_kernel(m, d, iprm, fprm, fns)
-        qfrc = _load_i64(d + iprm[I_QFRC])
-        site_xpos = _load_i64(d + iprm[I_SITE_XPOS])
-        site_xmat = _load_i64(d + iprm[I_SITE_XMAT])
-        geom_xpos = _load_i64(d + iprm[I_GEOM_XPOS])
-        xmat = _load_i64(d + iprm[I_XMAT])
+        qfrc = load_i64(d + iprm[I_QFRC])
+        site_xpos = load_i64(d + iprm[I_SITE_XPOS])
+        site_xmat = load_i64(d + iprm[I_SITE_XMAT])
+        geom_xpos = load_i64(d + iprm[I_GEOM_XPOS])
+        xmat = load_i64(d + iprm[I_XMAT])
         # scratch: force 0:3, torque 3:6, point 6:9, v_centre 9:15, v_te 15:21, zero 21:24
         s = np.zeros(24)
         sp = s.ctypes.data
@@ -361,20 +176,20 @@ if numba is not None:
         for k in range(nb):
             g = iprm[I_GEOMS + k]
             b = iprm[I_GEOMS + nb + k]
-            gp = numba.carray(_as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
+            gp = numba.carray(as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
             s[0] = 0.0
             s[1] = 0.0
             s[2] = fprm[F_BUOY + k]
             s[6] = gp[0]
             s[7] = gp[1]
             s[8] = gp[2]
-            _call_applyft(fns[0], m, d, sp, sp + 8 * 21, sp + 8 * 6, b, qfrc)
+            call_applyft(fns[0], m, d, sp, sp + 8 * 21, sp + 8 * 6, b, qfrc)
         fc = iprm[I_FIN_CENTRE]
         te = iprm[I_FIN_TE]
-        _call_objvel(fns[1], m, d, iprm[I_OBJTYPE], fc, sp + 8 * 9, 0)
-        _call_objvel(fns[1], m, d, iprm[I_OBJTYPE], te, sp + 8 * 15, 0)
-        fin_xmat = numba.carray(_as_voidptr(site_xmat + 72 * fc), (9,), np.float64)
-        head_xmat = numba.carray(_as_voidptr(xmat + 72 * iprm[I_HEAD]), (9,), np.float64)
+        call_objvel(fns[1], m, d, iprm[I_OBJTYPE], fc, sp + 8 * 9, 0)
+        call_objvel(fns[1], m, d, iprm[I_OBJTYPE], te, sp + 8 * 15, 0)
+        fin_xmat = numba.carray(as_voidptr(site_xmat + 72 * fc), (9,), np.float64)
+        head_xmat = numba.carray(as_voidptr(xmat + 72 * iprm[I_HEAD]), (9,), np.float64)
         nx, ny, nz = fin_xmat[1], fin_xmat[4], fin_xmat[7]
         nv = iprm[I_NV]
         m_c = effective_mass(m, d, fc, nx, ny, nz, nv, fns[2], fns[3])
@@ -385,8 +200,8 @@ if numba is not None:
             fprm[F_INFLOW], fprm[F_RHO], fprm[F_SPAN], fprm[F_HALF_CHORD], fprm[F_LIFT], fprm[F_REACTIVE],
             fprm[F_DT], m_c, m_te,
         )
-        pc = numba.carray(_as_voidptr(site_xpos + 24 * fc), (3,), np.float64)
-        pt = numba.carray(_as_voidptr(site_xpos + 24 * te), (3,), np.float64)
+        pc = numba.carray(as_voidptr(site_xpos + 24 * fc), (3,), np.float64)
+        pt = numba.carray(as_voidptr(site_xpos + 24 * te), (3,), np.float64)
         # one call: lift + reactive at the fin centre, plus the reactive force's moment (arm x F)
         ax, ay, az = pt[0] - pc[0], pt[1] - pc[1], pt[2] - pc[2]
         s[0] = r[0] + r[3]
@@ -398,7 +213,7 @@ if numba is not None:
         s[6] = pc[0]
         s[7] = pc[1]
         s[8] = pc[2]
-        _call_applyft(fns[0], m, d, sp, sp + 8 * 3, sp + 8 * 6, iprm[I_FIN_BODY], qfrc)
+        call_applyft(fns[0], m, d, sp, sp + 8 * 3, sp + 8 * 6, iprm[I_FIN_BODY], qfrc)
         for i in range(11):
             out[i] = r[i]
         out[11] += 1.0
@@ -408,27 +223,28 @@ if numba is not None:
     @numba.njit(cache=True)
     def dispatch(m, d, table_addr, head_addr):
         """Run the kernel if model m is in the table, else the fallback callback (if any)."""
-        head = numba.carray(_as_voidptr(head_addr), (2 + len(_LIB_FUNCTIONS),), np.int64)
-        table = numba.carray(_as_voidptr(table_addr), (CAPACITY, 4), np.int64)
+        head = numba.carray(as_voidptr(head_addr), (2 + len(_LIB_FUNCTIONS),), np.int64)
+        table = numba.carray(as_voidptr(table_addr), (CAPACITY, 4), np.int64)
         for i in range(head[0]):
             if table[i, 0] == m:
-                iprm = numba.carray(_as_voidptr(table[i, 1]), (NI,), np.int64)
-                fprm = numba.carray(_as_voidptr(table[i, 2]), (NF,), np.float64)
-                out = numba.carray(_as_voidptr(table[i, 3]), (hydro_core.LAST_SIZE,), np.float64)
+                iprm = numba.carray(as_voidptr(table[i, 1]), (NI,), np.int64)
+                fprm = numba.carray(as_voidptr(table[i, 2]), (NF,), np.float64)
+                out = numba.carray(as_voidptr(table[i, 3]), (hydro_core.LAST_SIZE,), np.float64)
                 apply_kernel(m, d, iprm, fprm, out, head[2:])
                 return
         if head[1] != 0:
-            _call_passive(head[1], m, d)
+            call_passive(head[1], m, d)
 
 
 def _passive(m_ptr, d_ptr):
     """The passive callback: the table lookup of :func:`dispatch` (compiled as a cached cfunc by _build)."""
-    dispatch(_ptr_as_int(m_ptr), _ptr_as_int(d_ptr), _table_address(), _head_address())
+    dispatch(ptr_as_int(m_ptr), ptr_as_int(d_ptr), _table_address(), _head_address())
 
 
 if numba is not None:
     _HERE = Path(__file__).resolve().parent
-    drop_stale_cache("robofish_native.stamp", [_HERE / "hydro_core.py", _HERE / "native.py"],
+    drop_stale_cache("robofish_native.stamp",
+                     [_HERE.parent / "hydro_core.py", _HERE / "_ffi.py", _HERE / "hydro_kernel.py"],
                      [fin_normal_force_core, lighthill_coefficients, fin_forces_core, added_mass_core, add_lower_csr,
                       added_mass_kernel, effective_mass, apply_kernel, dispatch, _passive])
 
@@ -437,7 +253,7 @@ def _build():
     """Load (or, the first time, compile) the cfunc and fill in the libmujoco addresses. Once per process."""
     if _compiled:
         return _compiled
-    _require()
+    require()
     # cache=True: the tables are reached through process symbols (publish), so the machine code
     # holds no process-specific address and loads from numba's cache in the next process.
     passive = numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr), cache=True)(_passive)

@@ -11,7 +11,7 @@ four reaching-law channels, writes the tail and ballast controls and calls
 One source (ARCHITECTURE rule 12): every law is the Python function the
 reference loop calls, compiled here with ``numba.njit``: the cores of
 :mod:`robofish_mj.control.core` (``rlc_core``, ``path_references_core``,
-``ring_push`` / ``ring_mean``, ``unwrap_turns``) and :func:`robofish_mj.swim.euler_zyx`.
+``ring_push`` / ``ring_mean``, ``unwrap_turns``) and :func:`robofish_mj.model.euler_zyx`.
 The tail drive is :func:`robofish_mj.taildrive.drive_controls_core` on the
 pattern's Fourier coefficients, at the phase integrated step by step from the
 frequency :func:`~robofish_mj.taildrive.split_drive_core` gives the speed command
@@ -29,8 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import hydro, native, swim, taildrive
-from .control import core
+from .. import taildrive
+from ..control import core
+from ..model import euler_zyx as _euler_zyx
+from . import _ffi
+from ._ffi import available, mujoco_library
 
 __all__ = ["available", "run_samples", "step_times", "REC_COLUMNS",
            "I_NB", "I_RECORD_EVERY", "I_STEP0", "I_SPEED_COUNT", "I_FILTER_COUNT", "I_PATH", "F_YAW_PREV",
@@ -62,20 +65,19 @@ F_DT, F_OFFSET, F_ZETA, F_VMAX, F_MIND, F_YAW_PREV, F_YAW_TURNS, F_REFS, F_PHASE
 LOST_TIME, RESET = -1, -2
 
 
-def available() -> bool:
-    """True when numba is importable (the compiled loop needs it)."""
-    return native.available()
-
-
 def step_times(t_abs0: float, dt: float, nstep: int) -> np.ndarray:
     """d.time after 0..nstep steps from t_abs0 (s), (nstep + 1,): MuJoCo adds dt once per step, in this order."""
     return np.add.accumulate(np.concatenate(([float(t_abs0)], np.full(int(nstep), float(dt)))))
 
 
-if native.numba is not None:
+if _ffi.numba is not None:
     import numba
 
-    _same = native._jit_same_source
+    from ._ffi import as_voidptr as _ptr
+    from ._ffi import call_objvel, call_passive, jit_same_source
+    from ._ffi import load_i64 as _load
+
+    _same = jit_same_source
     wrap_scalar = numba.njit(cache=True)(core.wrap_scalar)
     tangent_core = numba.njit(cache=True)(core.tangent_core)
     pursuit_core = _same(core.pursuit_core, tangent_core=tangent_core, wrap_scalar=wrap_scalar)
@@ -86,19 +88,17 @@ if native.numba is not None:
     ring_mean = numba.njit(cache=True)(core.ring_mean)
     unwrap_turns = numba.njit(cache=True)(core.unwrap_turns)
     remainder_2pi = numba.njit(cache=True)(core.remainder_2pi)
-    euler_zyx = numba.njit(cache=True)(swim.euler_zyx)
+    euler_zyx = numba.njit(cache=True)(_euler_zyx)
     split_drive_core = numba.njit(cache=True)(taildrive.split_drive_core)
     drive_controls_core = numba.njit(cache=True)(taildrive.drive_controls_core)
     ramp_core = numba.njit(cache=True)(taildrive.ramp_core)
-    _ptr = native._as_voidptr
-    _load = native._load_i64
 
     @numba.njit(cache=True)
     def _read_state(m, d, iprm, fns, vel, rn, out):
         """out[0:8] = position NED (3), euler NED (3), u, (unused): what FishState reads (NED flips)."""
         site_xpos = numba.carray(_ptr(_load(d + iprm[I_SITE_XPOS]) + 24 * iprm[I_CB]), (3,), np.float64)
         xm = numba.carray(_ptr(_load(d + iprm[I_XMAT]) + 72 * iprm[I_HEAD]), (3, 3), np.float64)
-        native._call_objvel(fns[0], m, d, iprm[I_OBJTYPE], iprm[I_CB], vel.ctypes.data, 1)
+        call_objvel(fns[0], m, d, iprm[I_OBJTYPE], iprm[I_CB], vel.ctypes.data, 1)
         f = (1.0, -1.0, -1.0)  # NED_FLIP = diag(1, -1, -1): R_ned = F R F
         for i in range(3):
             out[i] = f[i] * site_xpos[i]
@@ -190,7 +190,7 @@ if native.numba is not None:
                 ctrl[iprm[I_BALLAST_ACT]] = rlc[2, 0]
                 ctrl[iprm[I_BALLAST_ACT + 1]] = rlc[3, 0]
                 t_before = time[0]
-                native._call_passive(fns[1], m, d)  # mj_step(m, d): same void(m, d) signature
+                call_passive(fns[1], m, d)  # mj_step(m, d): same void(m, d) signature
                 taken += 1
                 step += 1
                 if time[0] < t_before + 0.5 * dt:
@@ -215,12 +215,12 @@ if native.numba is not None:
         return taken
 
 
-if native.numba is not None:
+if _ffi.numba is not None:
     _here = Path(__file__).resolve().parent
-    native.drop_stale_cache(
+    _ffi.drop_stale_cache(
         "robofish_native_loop.stamp",
-        [_here / "native_loop.py", _here / "native.py", _here / "swim.py", _here / "control" / "core.py",
-         _here / "taildrive.py"],
+        [_here / "loop_kernel.py", _here / "_ffi.py", _here.parent / "model.py", _here.parent / "control" / "core.py",
+         _here.parent / "taildrive.py"],
         [wrap_scalar, tangent_core, pursuit_core, path_references_core, rlc_core, ring_push, ring_mean, unwrap_turns,
          remainder_2pi, turn_with_feedforward, euler_zyx, split_drive_core, drive_controls_core, ramp_core, _read_state, run_samples],
     )
@@ -228,6 +228,6 @@ if native.numba is not None:
 
 def functions() -> np.ndarray:
     """[mj_objectVelocity, mj_step] addresses (int64), as run_samples takes them."""
-    lib = hydro.mujoco_library()
+    lib = mujoco_library()
     return np.array([ctypes.cast(lib.mj_objectVelocity, ctypes.c_void_p).value,
                      ctypes.cast(lib.mj_step, ctypes.c_void_p).value], dtype=np.int64)

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import hydro, native
+from . import _ffi
+from ._ffi import available, data_field_offsets
 
 __all__ = ["BlockControl", "available"]
 
@@ -33,58 +34,55 @@ _LOCK = threading.RLock()
 _STATE: dict = {"cfunc": None, "previous": None, "users": 0}
 
 
-def available() -> bool:
-    """True when numba is importable (the block control needs it)."""
-    return native.available()
-
-
-if native.numba is not None:
+if _ffi.numba is not None:
     import numba
     from numba import types as nbt
+
+    from ._ffi import as_voidptr, call_passive, load_i64, ptr_as_int, publish, symbol_address
 
     @numba.njit(cache=True)
     def control_dispatch(m, d, table_addr, head_addr):
         """Write the armed block's row for this step into d->ctrl, or call the fallback."""
-        head = numba.carray(native._as_voidptr(head_addr), (4,), np.int64)
-        table = numba.carray(native._as_voidptr(table_addr), (CAPACITY, 7), np.int64)
+        head = numba.carray(as_voidptr(head_addr), (4,), np.int64)
+        table = numba.carray(as_voidptr(table_addr), (CAPACITY, 7), np.int64)
         for i in range(head[0]):
             if table[i, 0] == m and table[i, 1] == d:
-                time = numba.carray(native._as_voidptr(d + head[2]), (1,), np.float64)[0]
-                times = numba.carray(native._as_voidptr(table[i, 6]), (2,), np.float64)
+                time = numba.carray(as_voidptr(d + head[2]), (1,), np.float64)[0]
+                times = numba.carray(as_voidptr(table[i, 6]), (2,), np.float64)
                 nrow, nact = table[i, 3], table[i, 5]
                 k = int(round((time - times[0]) / times[1]))
                 if 0 <= k < nrow:
-                    ctrl = numba.carray(native._as_voidptr(native._load_i64(d + head[3])), (1 << 20,), np.float64)
-                    acts = numba.carray(native._as_voidptr(table[i, 4]), (nact,), np.int64)
-                    buf = numba.carray(native._as_voidptr(table[i, 2]), (nrow, nact), np.float64)
+                    ctrl = numba.carray(as_voidptr(load_i64(d + head[3])), (1 << 20,), np.float64)
+                    acts = numba.carray(as_voidptr(table[i, 4]), (nact,), np.int64)
+                    buf = numba.carray(as_voidptr(table[i, 2]), (nrow, nact), np.float64)
                     for j in range(nact):
                         ctrl[acts[j]] = buf[k, j]
                 return
         if head[1] != 0:
-            native._call_passive(head[1], m, d)  # same void(m, d) signature
+            call_passive(head[1], m, d)  # same void(m, d) signature
 
 
-if native.numba is not None:
-    native.publish("robofish_control_table", _TABLE)
-    native.publish("robofish_control_head", _HEAD)
-    _table_address = native.symbol_address("robofish_control_table")
-    _head_address = native.symbol_address("robofish_control_head")
+if _ffi.numba is not None:
+    publish("robofish_control_table", _TABLE)
+    publish("robofish_control_head", _HEAD)
+    _table_address = symbol_address("robofish_control_table")
+    _head_address = symbol_address("robofish_control_head")
 
 
 def _control(m_ptr, d_ptr):
     """The control callback (compiled as a cached cfunc by _build: the tables are process symbols)."""
-    control_dispatch(native._ptr_as_int(m_ptr), native._ptr_as_int(d_ptr), _table_address(), _head_address())
+    control_dispatch(ptr_as_int(m_ptr), ptr_as_int(d_ptr), _table_address(), _head_address())
 
 
-if native.numba is not None:
+if _ffi.numba is not None:
     _here = Path(__file__).resolve().parent
-    native.drop_stale_cache("robofish_native_control.stamp", [_here / "native_control.py", _here / "native.py"],
+    _ffi.drop_stale_cache("robofish_native_control.stamp", [_here / "block.py", _here / "_ffi.py"],
                             [control_dispatch, _control])
 
 
 def _build():
     if _STATE["cfunc"] is None:
-        native._require()
+        _ffi.require()
         _STATE["cfunc"] = numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr), cache=True)(_control)
     return _STATE["cfunc"]
 
@@ -109,7 +107,7 @@ class BlockControl:
         self.acts = np.ascontiguousarray(actuators, dtype=np.int64)
         self.buf = np.zeros((int(max_rows), self.acts.size))
         self.times = np.array([0.0, float(model.opt.timestep)])
-        offs = hydro.data_field_offsets(model)
+        offs = data_field_offsets(model)
         self._offsets = (offs["time"], offs["ctrl"])
         self._row = None
         self._mujoco = mujoco
