@@ -4,7 +4,7 @@ Usage: python benchmarks/analytic_vs_mujoco.py [--duration S] [--gait forward] [
 
 Prints each model's wall time per simulated second, the ratio (analytic / MuJoCo;
 issue 3 expects the MuJoCo path to be >= 5x faster) and the surge speeds. Same params
-both sides; the MuJoCo run is ``swim.simulate(record_every=10)`` (native numba
+both sides; the MuJoCo run is ``openloop.simulate(record_every=10)`` (native numba
 callback when numba is installed; a 1 s warm-up run first, so JIT compilation is not
 timed); the analytic run is set up as ``robofish compare`` sets it up (recoil, the
 ellipsoid hull law, the per-link added mass MuJoCo's mass matrix carries, the
@@ -28,10 +28,10 @@ def main() -> None:
     ap.add_argument("--lsoda", action="store_true", help="also time the analytic model with LSODA")
     args = ap.parse_args()
 
-    from robofish_mj import analytic, swim
+    from robofish_mj import analytic, openloop
 
-    swim.simulate(gait=args.gait, duration=1.0, record_every=10)  # warm-up: numba JIT, caches
-    rows = [("mujoco", swim.simulate(gait=args.gait, duration=args.duration, record_every=10))]
+    openloop.simulate(gait=args.gait, duration=1.0, record_every=10)  # warm-up: numba JIT, caches
+    rows = [("mujoco", openloop.simulate(gait=args.gait, duration=args.duration, record_every=10))]
     cmp_kw = dict(recoil=True, hull_model="ellipsoid", hull_added_mass="links", added_mass_coriolis=False,
                   tow_drag=analytic.MUJOCO_TOW_DRAG)
     methods = ("BDF", "LSODA") if args.lsoda else ("BDF",)

@@ -1,4 +1,4 @@
-"""Batch scaling of ``robofish_mj.batch.simulate`` (mujoco.rollout with the native hydrodynamics callback):
+"""Batch scaling of ``robofish_mj.openloop.simulate_batch`` (mujoco.rollout with the native hydrodynamics callback):
 the same batch on 1 and on 2 threads, alternately, several rounds, medians and the median ratio.
 
 Timed: the rollout alone (``FishRun.trajectory.wall_time_s`` x nbatch: simulate's own timer around
@@ -16,11 +16,11 @@ import statistics
 
 import numpy as np
 
-from robofish_mj import batch
+from robofish_mj import openloop
 
 
 def rollout_wall(nfish: int, duration: float, nthread: int) -> float:
-    runs = batch.simulate(amplitude_scales=list(np.linspace(0.6, 1.4, nfish)), duration=duration, nthread=nthread)
+    runs = openloop.simulate_batch(amplitude_scales=list(np.linspace(0.6, 1.4, nfish)), duration=duration, nthread=nthread)
     return runs[0].trajectory.wall_time_s * nfish
 
 
@@ -34,7 +34,7 @@ def main() -> None:
     threads = [int(x) for x in a.threads.split(",")]
     rollout_wall(2, 0.01, threads[-1])  # warm: models, numba cache
     load0 = os.getloadavg()[0]
-    print(f"batch.simulate rollout, {a.duration:g} s per fish at 1 ms, median of {a.repeats} alternating rounds; "
+    print(f"openloop.simulate_batch rollout, {a.duration:g} s per fish at 1 ms, median of {a.repeats} alternating rounds; "
           f"{os.cpu_count()} cores, load average {load0:.1f} at start")
     print(f"{'fish':>5s} " + " ".join(f"{f'{n} thr steps/s':>16s}" for n in threads) + f" {'ratio':>7s} {'rounds':>24s}")
     for nfish in [int(x) for x in a.fish.split(",")]:

@@ -6,11 +6,11 @@ amplitude scale 2 ("fast") and the CCW turn. Each is compared with the same swim
 ``--ref-ms`` (default 0.25 ms), same integrator:
 
 * stable: the swim finishes finite, with |qvel| <= 1e3, no MuJoCo state reset
-  (``robofish_mj.batch``'s divergence checks: MuJoCo's bad-state warnings BADQPOS, BADQVEL
+  (``robofish_mj.openloop``'s divergence checks: MuJoCo's bad-state warnings BADQPOS, BADQVEL
   and BADQACC always reset the state and its clock, which those checks see) and no warning
   text from MuJoCo's C code on stderr (e.g. the constraint solver's "Linesearch objective is
   not convex"). The largest step found is stepped again (unless ``--no-confirm``) through
-  ``robofish_mj.swim.simulate`` (``mj_step`` one at a time, which fails on any counted MuJoCo
+  ``robofish_mj.openloop.simulate`` (``mj_step`` one at a time, which fails on any counted MuJoCo
   warning) and must give the same summary.
 * accurate: surge speed within ``--speed-tol`` (2 %) and head yaw amplitude within
   ``--yaw-tol`` (10 %) of the reference (Trajectory.summary: second half, whole tail beats).
@@ -42,7 +42,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from robofish_mj import batch, swim
+from robofish_mj import openloop, plant
 from robofish_mj.commands.bench import machine
 from robofish_mj.outputs import check_output_path, write_atomic
 from robofish_mj.params import DEFAULT, MAX_TIMESTEP, FishParams
@@ -106,7 +106,7 @@ def mujoco_text_warnings():
 
 
 def run_batch(integrator: str, timestep_s: float, duration_s: float, nthread: int) -> dict:
-    """The swims of CASES at one integrator and step, each through batch.simulate (mujoco.rollout).
+    """The swims of CASES at one integrator and step, each through openloop.simulate_batch (mujoco.rollout).
 
     Returns:
         case name -> {stable, error, mujoco_warnings, metrics...}, and wall_s (all cases).
@@ -116,7 +116,7 @@ def run_batch(integrator: str, timestep_s: float, duration_s: float, nthread: in
     out = {}
     for name, (gait, scale) in CASES.items():
         with mujoco_text_warnings() as warned:
-            run = batch.simulate(p, gaits=gait, amplitude_scales=scale, duration=duration_s, nthread=nthread,
+            run = openloop.simulate_batch(p, gaits=gait, amplitude_scales=scale, duration=duration_s, nthread=nthread,
                                  record_every=record_every(timestep_s), errors="record")[0]
         errors = ([run.error] if run.error else []) + warned
         row = {"stable": not errors, "error": "; ".join(errors) or None, "mujoco_warnings": warned}
@@ -127,7 +127,7 @@ def run_batch(integrator: str, timestep_s: float, duration_s: float, nthread: in
 
 
 def confirm(integrator: str, timestep_s: float, duration_s: float, reference: dict) -> dict:
-    """Each swim of CASES stepped one mj_step at a time (swim.OpenLoop: fails on any MuJoCo warning).
+    """Each swim of CASES stepped one mj_step at a time (openloop.OpenLoop: fails on any MuJoCo warning).
 
     Returns:
         case name -> {stable, error, surge_speed_mps, head_yaw_amplitude_deg, limiter_active_fraction,
@@ -139,14 +139,14 @@ def confirm(integrator: str, timestep_s: float, duration_s: float, reference: di
         p = probe_params(integrator, timestep_s, amplitude_scale=scale)
         try:
             with mujoco_text_warnings() as warned:
-                s = swim.simulate(p, gait=gait, duration=duration_s, record_every=record_every(timestep_s)).summary()
+                s = openloop.simulate(p, gait=gait, duration=duration_s, record_every=record_every(timestep_s)).summary()
             if warned:
-                raise swim.DivergenceError("; ".join(warned))
+                raise plant.DivergenceError("; ".join(warned))
             row = {"stable": True, "error": None}
             row.update({k: float(s[k]) for k in ("surge_speed_mps", "head_yaw_amplitude_deg", "limiter_active_fraction")})
             row["max_rel_diff"] = max(abs(row[k] / reference[name][k] - 1.0)
                                       for k in ("surge_speed_mps", "head_yaw_amplitude_deg"))
-        except swim.DivergenceError as exc:
+        except plant.DivergenceError as exc:
             row = {"stable": False, "error": str(exc)}
         out[name] = row
     return out

@@ -5,7 +5,7 @@ batch size N the Warp batch (``robofish_mj.warp.batch.FishBatch``: all N fish as
 worlds of one model, hydrodynamics as its passive callback) steps ``--duration``
 simulated seconds on the device Warp finds (``cuda`` if present, else ``cpu``;
 ``--device`` overrides), timed after a warm-up that compiles or loads the kernels;
-the C batch (``robofish_mj.batch.simulate``: ``mujoco.rollout`` over all cores with
+the C batch (``robofish_mj.openloop.simulate_batch``: ``mujoco.rollout`` over all cores with
 the native callback) swims the same N fish in the same run, its rollout time only.
 Both record one sample at the end, so the figures are stepping rates.
 
@@ -23,7 +23,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from robofish_mj import batch
+from robofish_mj import openloop
 from robofish_mj import model as fishmodel
 from robofish_mj.params import DEFAULT
 
@@ -36,7 +36,7 @@ def warp_rate(n: int, duration: float, device: str) -> dict:
 
     p = DEFAULT
     nstep = int(round(duration / p.timestep))
-    ctrl = batch.open_loop_controls(fishmodel.load(p), p, "forward", nstep)[None]
+    ctrl = openloop.control_rows(fishmodel.load(p), p, "forward", nstep)[None]
     t0 = time.perf_counter()
     fb = FishBatch([p] * n, ctrl, np.zeros(n, dtype=int), record_every=nstep, device=device)
     setup = time.perf_counter() - t0
@@ -49,7 +49,7 @@ def warp_rate(n: int, duration: float, device: str) -> dict:
 
 def c_rate(n: int, duration: float) -> dict:
     """The same for the C batch path (rollout time over all cores, native callback)."""
-    runs = batch.simulate([DEFAULT] * n, gaits="forward", duration=duration, record_every=int(round(duration / DEFAULT.timestep)))
+    runs = openloop.simulate_batch([DEFAULT] * n, gaits="forward", duration=duration, record_every=int(round(duration / DEFAULT.timestep)))
     wall = sum(r.trajectory.wall_time_s for r in runs)  # batch splits the rollout's time evenly over the fish
     return {"n": n, "wall_s": wall, "fish_s_per_s": n * duration / wall}
 

@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, ValueError, OSError) as exc:  # OSError: FileNotFoundError, PermissionError, a full disk
         print(f"robofish {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:  # e.g. swim.DivergenceError: what happened, when; not the user's input
+    except RuntimeError as exc:  # e.g. plant.DivergenceError: what happened, when; not the user's input
         print(f"robofish {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except Exception as exc:  # mujoco.FatalError (an engine error) is not a RuntimeError

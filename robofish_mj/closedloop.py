@@ -4,7 +4,7 @@
 its :class:`~robofish_mj.control.Command` into MuJoCo controls once per
 physics step (``step_control``); it does not step the physics itself, so a
 dm-control task can call it from ``before_step``. The hydrodynamics callback
-(``robofish_mj.hydro.installed``) is the caller's job, as in ``swim.simulate``.
+(``robofish_mj.hydro.installed``) is the caller's job, as in ``openloop.simulate``.
 
 The runs on it (step tests, stairs, path tracking; the paper's Tables 1-3) are in
 :mod:`robofish_mj.experiments`.
@@ -15,7 +15,6 @@ from __future__ import annotations
 import ctypes
 import math
 import time
-from contextlib import ExitStack
 from dataclasses import dataclass, replace
 from typing import Callable
 
@@ -23,24 +22,16 @@ import numpy as np
 
 from . import hydro, taildrive
 from . import model as fishmodel
-from .control.autopilot import Autopilot, AutopilotConfig, Command, Measurement
+from .control.autopilot import Autopilot, AutopilotConfig, Command, Measurement, References, next_sample_time
 from .control.filters import BEAT_WINDOW, AttitudeFilter
+from .control.rlc import RLCState
 from .control.speed_map import speed_to_drive
-from .model import NED_FLIP
-from .native import block as native_control
 from .native import loop_kernel as native_loop
 from .params import DEFAULT, FishParams
-from .swim import DivergenceError, FishState, check_advanced, check_finite
+from .plant import CHECK_EVERY, DivergenceError, Plant, check_finite, place
 from .trajectory import Trajectory
 
 __all__ = ["ClosedLoop"]
-
-
-def _quat_mul(a, b):
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
 class ClosedLoop:
@@ -61,8 +52,6 @@ class ClosedLoop:
     def __init__(self, params: FishParams | None = None, *, config: AutopilotConfig | None = None,
                  ideal_ballast: bool = False, pattern: str = "forward", model=None,
                  yaw_window: float = BEAT_WINDOW, tilt_window: float = 0.0) -> None:
-        import mujoco
-
         self.params = params or DEFAULT
         cfg = config or AutopilotConfig()
         if ideal_ballast:
@@ -72,9 +61,9 @@ class ClosedLoop:
         self.drive = taildrive.tail_drive(self.params, pattern)
         self._phase = 0.0  # beat phase (rad) of the controls last written: integrated, 2 pi f dt per step
         self._ctrl = np.zeros(taildrive.NACT)
-        self.model = model if model is not None else fishmodel.load(self.params)
-        self.data = mujoco.MjData(self.model)
-        self.state = FishState(self.model)
+        self.plant = Plant(self.params, model=model)
+        self.model, self.data = self.plant.model, self.plant.data
+        self.state = self.plant.state
         self.ids = self.state.ids
         self.autopilot = Autopilot(cfg)
         self._servo_ids = list(self.ids.servos)
@@ -100,19 +89,7 @@ class ClosedLoop:
         import mujoco
 
         m, d = self.model, (self.data if data is None else data)
-        mujoco.mj_resetDataKeyframe(m, d, 0)
-        # NED -> MuJoCo (z up, y left): R_mj = F R_ned F with F = diag(1,-1,-1) -> angles flip sign.
-        qz = np.array([math.cos(-yaw / 2), 0.0, 0.0, math.sin(-yaw / 2)])
-        qy = np.array([math.cos(-pitch / 2), 0.0, math.sin(-pitch / 2), 0.0])
-        a = self.ids.root_qpos
-        d.qpos[a + 3:a + 7] = _quat_mul(qz, qy)
-        mujoco.mj_kinematics(m, d)
-        target = NED_FLIP @ np.asarray(position, dtype=float)
-        d.qpos[a:a + 3] += target - d.site_xpos[self.ids.cb_site]
-        mujoco.mj_kinematics(m, d)
-        R = d.xmat[self.ids.head].reshape(3, 3)
-        v = self.ids.root_dof
-        d.qvel[v:v + 3] = R @ np.array([speed, 0.0, 0.0])
+        place(m, d, self.ids, position, yaw, pitch, speed)
         if command is None:
             command = Command(speed_drive=speed_to_drive(speed) if speed > 0 else 1.0)
         self.autopilot.reset(command=command)
@@ -135,7 +112,7 @@ class ClosedLoop:
         """Sample the autopilot (once per T_s) and write the tail and ballast controls for the next step.
 
         Call before each ``mj_step``. The tail gait is evaluated at the end of the
-        coming step (as ``swim.simulate`` does).
+        coming step (as ``openloop.simulate`` does).
         """
         d = self.data if data is None else data
         t = float(d.time) - self._t_offset
@@ -165,35 +142,39 @@ class ClosedLoop:
 
     def run(self, duration: float, *, record_every: int = 10, progress: Callable[[float], None] | None = None,
             reference: Callable[[float], np.ndarray] | None = None,
-            driver: Callable[["_Stepper"], None] | None = None, native: bool | str | None = None) -> dict:
+            driver: Callable[["_Stepper"], None] | None = None, native: bool | None = None) -> dict:
         """Step ``duration`` seconds with the hydrodynamics installed; return recorded arrays.
 
         Args:
             driver: ``driver(stepper)`` may step the run itself through
                 ``stepper.advance_to(t)`` (e.g. a video writer taking frames);
                 the rest of the run is stepped afterwards.
-            native: None or True (default) = the fastest path numba allows: ``"loop"`` where it
-                applies, else ``"block"``; ``"loop"`` = whole stretches of autopilot samples and
-                physics steps in machine code (``robofish_mj.native.loop_kernel``: the same laws compiled,
-                ~3x faster than "block"; needs the native hydrodynamics callback); ``"block"`` =
-                Python samples the autopilot, each period's steps run in C
-                (``robofish_mj.native.block``); False = the per-step Python loop (the reference).
-                All give the same result to round-off (tests/test_native.py). With a Python
-                ``mjcb_control`` installed, the default is the per-step loop. In "loop", set-point
-                callables (``Autopilot.hold``) are evaluated ahead, for up to 1 s of samples at a time:
-                they must be functions of t alone. A MuJoCo fatal error (``mju_error``, e.g. an arena
-                overflow; none occurs on this model) inside a compiled stretch cannot become a Python
-                exception and ends the process.
+            native: None (default) = the compiled loop where it applies, else the per-step Python
+                loop; True = require the compiled loop (ValueError saying why it cannot run);
+                False = the per-step Python loop (the reference). The compiled loop
+                (``robofish_mj.native.loop_kernel``) runs whole stretches of autopilot samples and physics
+                steps in machine code, the same laws compiled, with the same result to round-off
+                (tests/test_native.py). It needs numba and the native hydrodynamics, a sample time
+                of a whole number (> 1) of physics steps with ``record_every`` a multiple of it, an
+                integrator other than RK4 (RK4 calls the control callback at mid-step stages), no
+                Python ``mjcb_control`` and output limits within the gait's ranges. Set-point
+                callables (``Autopilot.hold``) are evaluated ahead, for up to 1 s of samples at a
+                time: they must be functions of t alone. A MuJoCo fatal error (``mju_error``; none
+                occurs on this model) inside a compiled stretch cannot become a Python exception
+                and ends the process.
 
         Keys: t (n,), position (n, 3) NED m, euler (n, 3) rad (yaw unwrapped), u (n,) m/s,
         command (n, 4), ballast (n, 2) m, joint_angles (n, 4) rad, drive (n, 2) = the tail-beat frequency (Hz)
         and amplitude scale (-) the speed command was split into; plus wall_time_s (s of stepping,
-        after the set-up) and setup_time_s (s to install the callbacks and load the compiled loop
-        before it: numba loads them from its cache, or compiles them the first time).
+        after the set-up), setup_time_s (s to install the callbacks and load the compiled loop
+        before it: numba loads them from its cache, or compiles them the first time) and
+        limiter_active_fraction (-).
         """
         import mujoco
 
-        m, d = self.model, self.data
+        if native not in (None, True, False):
+            raise ValueError(f"native must be None, True or False, got {native!r}")
+        m, d, plant = self.model, self.data, self.plant
         nstep = int(round(duration / self._dt))
         nrec = nstep // record_every + 1
         rec = {k: np.zeros((nrec,) + shape) for k, shape in (
@@ -216,51 +197,21 @@ class ClosedLoop:
             counter["k"] = k + 1
 
         nb = int(round(self.config.sample_time / self._dt))  # physics steps per autopilot sample
-        # RK4 calls the control callback at its mid-step stages too, where a row index from
-        # d.time is ambiguous: it keeps the per-step loop.
-        if native not in (None, True, False, "loop", "block"):
-            raise ValueError(f"native must be None, True, False, 'loop' or 'block', got {native!r}")
-        prev = mujoco.get_mjcb_control()
-        python_control = prev is not None and not isinstance(prev, ctypes._CFuncPtr)  # native paths cannot chain it
-        use_block = (native is not False and nb > 1 and abs(nb * self._dt - self.config.sample_time) < 1e-12
-                     and record_every % nb == 0 and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
-                     and native_control.available() and not (python_control and native in (None, True)))
         acts = self._servo_ids + self._motor_ids
-        with hydro.installed(m, self.params) as h, ExitStack() as stack:
-            h.reset_limiter_count()
-            compiled = (_CompiledStretch(self, nb, record_every, acts)
-                        if use_block and native != "block" and h.native and not python_control
-                        and len(acts) <= native_loop.MAX_ACTS and _drive_in_range(self.config) else None)
-            if native == "loop" and compiled is None:
-                raise ValueError("native='loop' cannot run here: it needs numba, the native hydrodynamics, a sample "
-                                 "time of a whole number (> 1) of physics steps, record_every a multiple of it, an "
-                                 "integrator other than RK4, no Python control callback and speed/yaw output limits "
-                                 "within the gait's ranges")
-            block = (stack.enter_context(native_control.BlockControl(m, d, acts, max_rows=nb))
-                     if use_block and compiled is None else None)
+        with plant:
+            why = None if native is False else self._compiled_refusal(nb, record_every, acts)
+            if native is True and why is not None:
+                raise ValueError(f"native=True cannot run here: the compiled loop needs {why}")
+            compiled = _CompiledStretch(self, nb, record_every, acts) if native is not False and why is None else None
             setup = time.perf_counter() - wall0
-            tblock = (np.arange(nb) + 1) * self._dt
-
-            def after(i_before: int, i: int, cmd, t_expected: float | None) -> None:
-                """Checks and recording for the steps i_before+1 .. i just taken (ending at t_expected;
-                None: the compiled loop took them, checked and recorded them)."""
-                if t_expected is not None:
-                    check_advanced(d, t_expected, self._dt)  # MuJoCo reset a bad state
-                if i // 1000 > i_before // 1000:
-                    h.check()
-                    check_finite(d, d.time)
-                    if progress is not None:
-                        progress(d.time - self._t_offset)
-                if t_expected is not None and i // record_every > i_before // record_every:
-                    record(cmd)
 
             def advance_to(t_target: float) -> None:
                 i = counter["i"]
                 while i < nstep and d.time - self._t_offset < t_target - 0.5 * self._dt:
                     t = d.time - self._t_offset
                     if compiled is not None and t >= self._next_sample - 1e-9:
-                        # whole samples up to the next 1000-step check, the run's end or t_target
-                        room = min(nstep, (i // 1000 + 1) * 1000) - i
+                        # whole samples up to the next full check, the run's end or t_target
+                        room = min(nstep, (i // CHECK_EVERY + 1) * CHECK_EVERY) - i
                         if t_target < math.inf:
                             room = min(room, int(math.floor((t_target - t) / self._dt + 0.5)))
                         nsample = room // nb
@@ -270,46 +221,56 @@ class ClosedLoop:
                             for key, (a, b) in native_loop.REC_COLUMNS.items():
                                 rec[key][k:k + len(rows)] = rows[:, a:b].reshape(rec[key][k:k + len(rows)].shape)
                             counter["k"] = k + len(rows)
-                            cmd = self.autopilot.command
                             i_new = i + nsample * nb
-                            after(i, i_new, cmd, None)
+                            if i_new // CHECK_EVERY > i // CHECK_EVERY:
+                                plant.check()
+                                if progress is not None:
+                                    progress(d.time - self._t_offset)
                             i = i_new
                             continue
-                    cmd = self.step_control(d)  # samples the autopilot when due; ballast ctrl
-                    if (block is not None and abs(t - (self._next_sample - self.config.sample_time)) < 1e-9
-                            and i + nb <= nstep and t + nb * self._dt < t_target + 0.5 * self._dt):
-                        # a whole autopilot period in C: tail references for its nb steps at once (the
-                        # first one step_control wrote; the phase advances as in _apply, step by step)
-                        f, a = self.drive.split(cmd.speed_drive, cmd.turn_bias_rad)
-                        omega = 2.0 * math.pi * f
-                        phases = np.add.accumulate(np.concatenate(([self._phase], np.full(nb - 1, omega * self._dt))))
-                        self._phase = float(phases[-1])
-                        ctrl = self.drive.controls(phases, omega, t + tblock, a, cmd.turn_bias_rad)
-                        t_abs = d.time
-                        block.arm(t_abs, ctrl)
-                        mujoco.mj_step(m, d, nb)
-                        after(i, i + nb, cmd, t_abs + nb * self._dt)
-                        i += nb
-                        continue
-                    t_abs = d.time
-                    mujoco.mj_step(m, d)
-                    after(i, i + 1, cmd, t_abs + self._dt)
+                    cmd = self.step_control(d)  # samples the autopilot when due; tail and ballast ctrl
+                    plant.step()  # checks: a reset state at once, the full check every CHECK_EVERY steps
                     i += 1
+                    if progress is not None and i % CHECK_EVERY == 0:
+                        progress(d.time - self._t_offset)
+                    if i % record_every == 0:
+                        record(cmd)
                 counter["i"] = i
 
             record(self.autopilot.command)
             if driver is not None:
                 driver(_Stepper(m, d, advance_to))
             advance_to(math.inf)
-            h.check()
-            check_finite(d, d.time)
+            plant.check()
+            limiter = plant.hydro.limiter_active_fraction()
         k = counter["k"]
         out = {key: v[:k] for key, v in rec.items()}
         out["euler"][:, 2] = np.unwrap(out["euler"][:, 2])
         out["wall_time_s"] = time.perf_counter() - wall0 - setup
         out["setup_time_s"] = setup
-        out["limiter_active_fraction"] = h.limiter_active_fraction()
+        out["limiter_active_fraction"] = limiter
         return out
+
+    def _compiled_refusal(self, nb: int, record_every: int, acts: list) -> str | None:
+        """Why the compiled loop cannot run this loop (what it needs), or None if it can."""
+        import mujoco
+
+        prev = mujoco.get_mjcb_control()
+        if prev is not None and not isinstance(prev, ctypes._CFuncPtr):
+            return "no Python control callback (mjcb_control)"
+        if not native_loop.available():
+            return "numba"
+        if not self.plant.hydro.native:
+            return "the native hydrodynamics callback"
+        if nb <= 1 or abs(nb * self._dt - self.config.sample_time) > 1e-12 or record_every % nb:
+            return "a sample time of a whole number (> 1) of physics steps and record_every a multiple of it"
+        if self.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+            return "an integrator other than RK4"
+        if len(acts) > native_loop.MAX_ACTS:
+            return f"at most {native_loop.MAX_ACTS} tail actuators"
+        if not _drive_in_range(self.config):
+            return "speed/yaw output limits within the gait's ranges"
+        return None
 
     def recoil(self, rec: dict, *, skip_s: float = 2.0) -> dict:
         """Head yaw, snout and surge-ripple amplitudes (:meth:`robofish_mj.trajectory.Trajectory.recoil`)
@@ -396,7 +357,9 @@ class _CompiledStretch:
         else:
             samples[:, nl.S_SET:nl.S_SET + 4] = ap.setpoint_samples(ts)
             samples[:, nl.S_FF] = 0.0
-        rlc, speed_buf, speed_count = ap.memory()
+        mem = ap.state()
+        rlc = np.array([[c.u, c.e_prev, c.s, float(c.saturated)] for c in mem.controllers])
+        speed_buf, speed_count = mem.speed_buffer, mem.speed_count
         fbuf, fcount, yaw_prev, yaw_turns, nwin = loop.filter.state()
         iprm[nl.I_SPEED_COUNT], iprm[nl.I_FILTER_COUNT] = speed_count, fcount
         iprm[nl.I_WIN:nl.I_WIN + 3] = nwin
@@ -413,9 +376,15 @@ class _CompiledStretch:
             raise DivergenceError(f"simulation diverged at t = {t_bad:.3f} s: MuJoCo reset the state")
         if taken != nsample * nb:
             raise RuntimeError(f"native closed loop lost the sample clock at t = {d.time - offset:.6f} s "
-                               f"(code {taken}); reset() the loop, run it with native='block' and report this")
-        ap.restore(rlc, int(iprm[nl.I_SPEED_COUNT]), fprm[nl.F_REFS:nl.F_REFS + 5], float(ts[0]), float(ts[-1]),
-                   float(fprm[nl.F_FF]))
+                               f"(code {taken}); reset() the loop, run it with native=False and report this")
+        refs = fprm[nl.F_REFS:nl.F_REFS + 5]
+        t0 = float(ts[0]) if mem.t0 is None else mem.t0
+        ap.load_state(replace(
+            mem, controllers=tuple(RLCState(float(u), float(e), float(sv), bool(sat)) for u, e, sv, sat in rlc),
+            speed_buffer=speed_buf, speed_count=int(iprm[nl.I_SPEED_COUNT]),
+            references=References(*(None if math.isnan(x) else float(x) for x in refs[:4]), speed_feedback=float(refs[4])),
+            turn_ff=float(fprm[nl.F_FF]), t0=t0, t_last=float(ts[-1]),
+            next_sample=next_sample_time(t0, float(ts[-1]), loop.config.sample_time)))
         loop.filter.restore(int(iprm[nl.I_FILTER_COUNT]), float(fprm[nl.F_YAW_PREV]), float(fprm[nl.F_YAW_TURNS]))
         loop._phase = float(fprm[nl.F_PHASE])
         loop._next_sample = float(ts[-1]) + loop.config.sample_time

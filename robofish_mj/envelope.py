@@ -3,7 +3,7 @@
 Each turn is the default fish (or ``params``) swimming open loop from rest at
 amplitude scale 1 with ``gait.frequency = f`` and ``gait.turn_bias_deg = |b|``:
 pattern "ccw" for b > 0 (psi_dot > 0), "cw" for b < 0, "forward" for b = 0
-(robofish_mj.gait). The swims run as one batch (:func:`robofish_mj.batch.simulate`,
+(robofish_mj.gait). The swims run as one batch (:func:`robofish_mj.openloop.simulate_batch`,
 ``mujoco.rollout`` over threads).
 
 Read-outs over the window [settle_s, duration_s] (NED yaw, unwrapped; psi_dot > 0
@@ -176,7 +176,7 @@ def steady_turns(
     """
     import os
 
-    from . import batch
+    from . import openloop
 
     p0 = params or DEFAULT
     settle = default_settle_s(duration_s) if settle_s is None else settle_s
@@ -186,7 +186,7 @@ def steady_turns(
     turns: list[dict] = []
     for lo in range(0, len(grid), size):
         part = grid[lo:lo + size]
-        runs = batch.simulate(
+        runs = openloop.simulate_batch(
             [p0.replace(gait__frequency=f, gait__turn_bias_deg=abs(b)) for f, b in part],
             gaits=[gait_for_bias(b) for _, b in part], amplitude_scales=1.0, duration=duration_s,
             nthread=nthread, record_every=record_every,

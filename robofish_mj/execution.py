@@ -2,7 +2,7 @@
 
 A *job* is one open-loop swim from rest (:class:`Job`: a FishParams, its gait
 and amplitude scale); every backend runs a list of jobs through the same
-function, :func:`evaluate`: :func:`robofish_mj.batch.simulate` with
+function, :func:`evaluate`: :func:`robofish_mj.openloop.simulate_batch` with
 ``errors="record"`` for ``local`` and ``ray``, which therefore give the same
 numbers for the same jobs, bit for bit (each fish is integrated on its own;
 chunking, threads and processes do not change it), or another batch function
@@ -35,7 +35,7 @@ The interface (how another backend, e.g. a GPU batch, plugs in):
     execution.register("mine", MyBackend)   # factory(**options) -> backend
 
 ``run`` returns one dict per job, in order: the keys of
-``batch.FishRun.summary`` (SI units: surge_speed_mps, cost_of_transport,
+``openloop.FishRun.summary`` (SI units: surge_speed_mps, cost_of_transport,
 max_abs_roll_deg, head_yaw_rms_deg, max_abs_joint_deg, ...) plus ``"error"``
 (None, or why that fish failed, its metrics then NaN); ``progress(n_done)``
 is called as jobs finish. :func:`create` builds a backend by name and
@@ -81,18 +81,18 @@ class Backend(Protocol):
 
 def evaluate(jobs: Sequence[Job], *, duration: float, record_every: int = 5, nthread: int | None = None,
              native: bool | None = None, simulate: Callable | None = None) -> list[dict]:
-    """Swim ``jobs`` in one batch (``batch.simulate``, errors recorded); one summary dict per job.
+    """Swim ``jobs`` in one batch (``openloop.simulate_batch``, errors recorded); one summary dict per job.
 
     A job whose params cannot be built into a model (``model.derive`` raises
     ValueError, e.g. link lengths that leave no room for the hull's centre of
     gravity) gets that message as its ``error`` and NaN metrics; the others run.
-    ``simulate`` replaces ``batch.simulate`` (and its ``nthread``/``native``) by another
+    ``simulate`` replaces ``openloop.simulate_batch`` (and its ``nthread``/``native``) by another
     batch function with its other keywords, e.g. ``robofish_mj.warp.simulate``.
 
     Returns:
-        len(jobs) dicts: ``batch.FishRun.summary`` plus "error" (str or None).
+        len(jobs) dicts: ``openloop.FishRun.summary`` plus "error" (str or None).
     """
-    from . import batch
+    from . import openloop
     from . import model as fishmodel
 
     out: list[dict | None] = [None] * len(jobs)
@@ -101,11 +101,11 @@ def evaluate(jobs: Sequence[Job], *, duration: float, record_every: int = 5, nth
         try:
             fishmodel.derive(job.params)
         except ValueError as exc:
-            out[i] = dict(batch.failed_summary(), error=str(exc))
+            out[i] = dict(openloop.failed_summary(), error=str(exc))
             continue
         ok.append(i)
     if ok:
-        run_batch = simulate or functools.partial(batch.simulate, nthread=nthread, native=native)
+        run_batch = simulate or functools.partial(openloop.simulate_batch, nthread=nthread, native=native)
         runs = run_batch(
             [jobs[i].params for i in ok], gaits=[jobs[i].gait for i in ok],
             amplitude_scales=[jobs[i].amplitude_scale for i in ok], duration=duration,

@@ -78,6 +78,13 @@ class Plan:
     def track_s(self, name: str) -> float | None:
         return 20.0 if self.quick else None  # None = the path's own duration (P1 60 s, P2 64 s)
 
+    @property
+    def video(self) -> dict:
+        """fps, width and height of the P1/P2 videos. Quick: 10 frames/s at 320x240, a twelfth of the
+        pixels of the full 30 frames/s at 640x480 (rendering them was most of a quick run's time); a frame
+        every 0.1 s also falls on an autopilot sample, so the whole run stays in the compiled loop."""
+        return {"fps": 10.0, "width": 320, "height": 240} if self.quick else {"fps": 30.0, "width": 640, "height": 480}
+
 
 def _segment_stats(traj, t0: float, t1: float) -> dict:
     """Mean surge speed (m/s) and yaw rate (deg/s) of a free-swim segment, skipping its first 3 s."""
@@ -107,7 +114,7 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
     With ``video_dir``, the P1 and P2 tracking runs are rendered as they run
     (``video_dir/p1.mp4``, ``p2.mp4``): the videos show the runs of Table 3.
     """
-    from . import experiments, swim
+    from . import experiments, openloop
     from .control import tracking
     from .params import DEFAULT
 
@@ -118,15 +125,15 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
     series: dict = {}
 
     # Free swim, Figs. 11-13 (D14 schedule).
-    traj = swim.simulate(p, gait="paper", duration=plan.free_swim_s, record_every=5,
+    traj = openloop.simulate(p, gait="paper", duration=plan.free_swim_s, record_every=5,
                          progress=prog("free swim (80 s, Fig. 11 schedule)", plan.free_swim_s))
     series["free_swim"] = traj
     results["free_swim"] = {
         "forward": _segment_stats(traj, 0.0, 20.0),
         "ccw": _segment_stats(traj, 20.0, 50.0),
         "cw": _segment_stats(traj, 50.0, 80.0),
-        "strouhal_forward": swim.simulate(p, gait="forward", duration=10.0, record_every=2).summary()["strouhal"],
-        "recoil_forward": {k: v for k, v in swim.simulate(p, gait="forward", duration=20.0, record_every=5).summary().items()
+        "strouhal_forward": openloop.simulate(p, gait="forward", duration=10.0, record_every=2).summary()["strouhal"],
+        "recoil_forward": {k: v for k, v in openloop.simulate(p, gait="forward", duration=20.0, record_every=5).summary().items()
                            if k in RECOIL_KEYS},
         "final_position_m": [float(v) for v in traj.position_ned[-1]],
     }
@@ -178,7 +185,8 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
         else:
             from . import render
 
-            tracks[name] = render.render_track(name, Path(video_dir) / f"{name}.mp4", duration=dur, progress=cb)["track"]
+            tracks[name] = render.render_track(name, Path(video_dir) / f"{name}.mp4", duration=dur, progress=cb,
+                                               **plan.video)["track"]
         paper_law[name] = experiments.run_track(
             name, duration=dur, guidance="paper",
             progress=prog(f"Table 3: tracking {name.upper()}, the paper's Eq. 23 law", label_s))

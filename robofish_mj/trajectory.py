@@ -1,6 +1,6 @@
 """Swim time series and the summary both models report (no mujoco import).
 
-The MuJoCo run (``robofish_mj.swim``) and the analytic model
+The MuJoCo run (``robofish_mj.openloop``) and the analytic model
 (``robofish_mj.analytic``) both fill a :class:`Trajectory` and call
 :meth:`Trajectory.summary`, so ``robofish swim`` and ``robofish compare``
 report the same quantities computed the same way.

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from robofish_mj import batch, hydro, model, swim
+from robofish_mj import hydro, model, openloop
 from robofish_mj.params import DEFAULT
 
 RHO = DEFAULT.fluid.density
@@ -237,7 +237,7 @@ def test_native_equals_python_with_added_mass():
 
 def test_added_mass_adds_no_weight_hover_unchanged():
     """Tail still, 10 s: depth drift < 1 mm and attitude < 0.1 deg, as without added mass."""
-    traj = swim.simulate(gait="none", duration=10.0, record_every=10)
+    traj = openloop.simulate(gait="none", duration=10.0, record_every=10)
     assert np.max(np.abs(traj.position_ned[:, 2] - traj.position_ned[0, 2])) < 1e-3
     assert np.max(np.abs(np.degrees(traj.euler_ned[:, :2]))) < 0.1
     assert traj.summary()["limiter_active_fraction"] == 0.0
@@ -246,7 +246,7 @@ def test_added_mass_adds_no_weight_hover_unchanged():
 # --- what the added mass does to swimming (slow: seconds of simulation each) -------------------
 
 def _open_loop(dt: float, scales):
-    return batch.simulate(DEFAULT.replace(timestep=dt), amplitude_scales=list(scales), duration=12.0,
+    return openloop.simulate_batch(DEFAULT.replace(timestep=dt), amplitude_scales=list(scales), duration=12.0,
                           record_every=max(1, int(round(0.005 / dt))))
 
 
@@ -263,7 +263,7 @@ def test_forward_swim_converged_in_time_step():
 def test_default_gait_is_calibrated_and_steady_headed():
     """From rest: 0.184 m/s +- 5 % (calibrated) at St 0.2-0.4 with driven joints <= 35 deg, and the
     recoil targets: head yaw <= 8 deg, snout <= 0.03 BL, surge ripple <= 10 %, no limiter."""
-    traj = swim.simulate(duration=20.0, record_every=5)
+    traj = openloop.simulate(duration=20.0, record_every=5)
     s = traj.summary()
     assert s["surge_speed_mps"] == pytest.approx(0.184, rel=0.05)
     assert 0.2 <= s["strouhal"] <= 0.4

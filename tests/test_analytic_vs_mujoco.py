@@ -13,15 +13,10 @@ added mass's kinetic energy in a bent, moving pose.
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(importlib.util.find_spec("robofish_mj.swim") is None, reason="robofish_mj.swim not available"),
-]
+pytestmark = pytest.mark.slow
 
 DURATION = {"forward": 6.0, "ccw": 4.0, "cw": 4.0}  # s: surge settles within ~3 s, the turn rate within ~2 s
 

@@ -55,7 +55,7 @@ def test_bad_input_is_one_line_exit_2(argv, needle):
 
 
 def test_value_errors_from_the_library_become_one_line(capsys, monkeypatch):
-    from robofish_mj import swim
+    from robofish_mj import openloop
 
     def boom(*a, **k):
         raise ValueError("fin.span must be in (0, 0.5] m, got -1")

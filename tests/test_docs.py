@@ -84,3 +84,22 @@ def test_every_heading_is_unique_within_its_file():
         found = [m.group(1).strip() for m in re.finditer(r"^#+ (.+)$", path.read_text(encoding="utf-8"), re.MULTILINE)]
         dup = sorted({h for h in found if found.count(h) > 1})
         assert not dup, f"{path.name}: repeated headings {dup}"
+
+
+def test_readme_python_examples_run(monkeypatch, capsys):
+    """README's Python blocks run as written, shortened where they only take time: the 20 s swim to
+    1 s, the P2 episode to 50 actions, the random Gymnasium loop to 20 steps; and they print what
+    they say (a forward speed, three Euler angles)."""
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) >= 2
+    from robofish_mj import tasks
+
+    run = tasks.run
+    monkeypatch.setattr(tasks, "run", lambda env, pol, **kw: run(env, pol, max_steps=50))
+    for code in blocks:
+        code = code.replace("duration=20)", "duration=1.0)").replace("range(1000)", "range(20)")
+        exec(compile(code, "README.md", "exec"), {})  # noqa: S102 - the project's own README
+    printed = capsys.readouterr().out.split("\n")
+    assert 0.0 < float(printed[0]) < 0.3  # the forward speed (m/s) of a 1 s swim from rest
+    assert len(printed[1].strip("[]").split()) == 3

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import pytest
 
-from robofish_mj import experiments
-
 # The paper's Table 3 (3-D RMSE, m) and the targets: P1's lateral error 0.05 m (the paper's 0.013 m is
 # out of reach of a fish whose joints stay within 35 deg), P2 0.10 m, every axis 0.15 m.
 PAPER_P1_3D_M = 0.144
@@ -16,8 +14,9 @@ JOINT_LIMIT_DEG = 35.0
 
 
 @pytest.fixture(scope="module")
-def tracks():
-    return {name: experiments.run_track(name) for name in ("p1", "p2")}
+def tracks(paper_tracks):
+    """experiments.run_track(name) for P1 and P2 over the paper's durations (conftest.py: run once a session)."""
+    return paper_tracks
 
 
 @pytest.mark.slow

@@ -109,22 +109,26 @@ def test_fin_geom_is_off_the_builtin_fluid_model(m):
         assert m.geom_fluid[m.geom(g).id][0] == 1
 
 
-@pytest.mark.parametrize("native", [False, True], ids=["python", "native"])
-def test_random_actuator_noise_10s_no_warning_no_nan(m, native):
-    """Full-range random controls every 20 ms: violent, but stable (the fin-force limiter)."""
+@pytest.mark.parametrize("native, seconds", [(False, 2), (True, 10)], ids=["python", "native"])
+def test_random_actuator_noise_10s_no_warning_no_nan(m, native, seconds):
+    """Full-range random controls every 20 ms: violent, but stable (the fin-force limiter).
+
+    The compiled callback runs the whole 10 s; the Python callback, the same forces to round-off
+    (tests/test_native.py: random states and a 1 s rollout agree), runs the first 2 s of the same
+    controls, where it took ~70 s for 10 on a loaded machine."""
     rng = np.random.default_rng(0)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
     with hydro.installed(m, native=native) as h:
-        for i in range(10000):
+        for i in range(seconds * 1000):
             if i % 20 == 0:
                 d.ctrl[:] = rng.uniform(lo, hi)
             mujoco.mj_step(m, d)
         h.check()
     assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
     assert sum(w.number for w in d.warning) == 0
-    assert d.time == pytest.approx(10.0)
+    assert d.time == pytest.approx(seconds)
 
 
 def test_model_dir_is_found():

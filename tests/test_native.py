@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from robofish_mj import batch, hydro, native, swim
+from robofish_mj import hydro, native, openloop
 from robofish_mj import model as fishmodel
 from robofish_mj.params import DEFAULT
 
@@ -50,7 +50,7 @@ def test_random_states_agree(m):
 
 
 def test_one_second_rollout_agrees(m):
-    ctrl = batch.open_loop_controls(m, DEFAULT, "forward", 1000)
+    ctrl = openloop.control_rows(m, DEFAULT, "forward", 1000)
     out = {}
     for native_path in (False, True):
         d = mujoco.MjData(m)
@@ -135,9 +135,11 @@ def test_chains_to_previous_native_callback(m):
         mujoco.set_mjcb_passive(None)
 
 
-def test_batch_matches_swim():
-    runs = batch.simulate(None, gaits=["forward", "ccw"], duration=0.6, nthread=2)
-    ref = swim.simulate(None, gait="forward", duration=0.6)
+def test_batch_matches_the_stepped_swim():
+    """The rollout batch (two fish on two threads) against OpenLoop stepping one mj_step at a time (a
+    driver that does nothing makes simulate step the OpenLoop)."""
+    runs = openloop.simulate_batch(None, gaits=["forward", "ccw"], duration=0.6, nthread=2)
+    ref = openloop.simulate(None, gait="forward", duration=0.6, driver=lambda run: None)
     tb = runs[0].trajectory
     for k in ("t", "position_ned", "euler_ned", "velocity_body", "joint_angles", "fin_thrust", "tail_tip_ned"):
         a, b = getattr(tb, k), getattr(ref, k)
@@ -149,31 +151,6 @@ def test_batch_matches_swim():
     assert np.isfinite(s["cost_of_transport"]) and s["mean_power_W"] > 0
     assert runs[1].trajectory.euler_ned[-1, 2] != tb.euler_ned[-1, 2]  # the ccw fish differs
 
-
-def test_block_control_equals_the_per_step_loop():
-    """ClosedLoop.run in C blocks (native.block) = the per-step Python loop, to round-off."""
-    from robofish_mj import closedloop
-    from robofish_mj.native import block as native_control
-    from robofish_mj.control.paths import p2
-    from robofish_mj.control.tracking import track_config
-
-    if not native_control.available():
-        pytest.skip("numba not installed")
-    out = {}
-    for nat in (False, True):
-        loop = closedloop.ClosedLoop(DEFAULT.replace(gait__ramp_time=0.0), config=track_config())
-        path = p2()
-        head = path.initial_heading()
-        loop.reset(path.position(0.0), yaw=head.yaw, pitch=head.pitch, speed=0.4)
-        loop.autopilot.follow(path)
-        out[nat] = loop.run(1.5, native=None if nat else False)
-    np.testing.assert_allclose(out[True]["position"], out[False]["position"], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(out[True]["command"], out[False]["command"], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(out[True]["joint_angles"], out[False]["joint_angles"], rtol=0, atol=1e-12)
-    assert mujoco.get_mjcb_control() is None
-
-
-# --- the compiled closed loop (robofish_mj.native.loop_kernel) --------------------------------
 
 def _tracking_loop(path, *, config=None):
     from robofish_mj import closedloop
@@ -197,16 +174,16 @@ def _assert_same_run(a, b, atol=1e-11):
 
 @pytest.mark.parametrize("path_name", ["p1", "p2"])
 def test_compiled_loop_equals_the_per_step_loop(path_name):
-    """native='loop' (autopilot compiled with mj_step) = the per-step Python loop, to round-off,
+    """native=True (autopilot compiled with mj_step) = the per-step Python loop, to round-off,
     and leaves the Python autopilot and filter in the same state (they stay the state of record)."""
     from robofish_mj.control.paths import get_path
 
     runs = {}
-    for nat in (False, "loop"):
+    for nat in (False, True):
         loop = _tracking_loop(get_path(path_name))
         runs[nat] = (loop, loop.run(2.5, native=nat))
-    _assert_same_run(runs["loop"][1], runs[False][1])
-    (la, _), (lb, _) = runs["loop"], runs[False]
+    _assert_same_run(runs[True][1], runs[False][1])
+    (la, _), (lb, _) = runs[True], runs[False]
     assert la.autopilot.command.as_tuple() == pytest.approx(lb.autopilot.command.as_tuple(), abs=1e-12)
     ra, rb = (dataclasses.astuple(x.autopilot.last_references) for x in (la, lb))
     assert ra == pytest.approx(rb, abs=1e-12)
@@ -228,42 +205,44 @@ def test_compiled_loop_set_points_and_continuation():
         return np.radians(10.0) if t >= 0.6 else 0.0
 
     out = {}
-    for nat in (False, "loop"):
+    for nat in (False, True):
         loop = closedloop.ClosedLoop(DEFAULT)
         loop.reset(speed=0.0, command=closedloop.Command(speed_drive=speed_to_drive(0.2)))
         loop.autopilot.hold(speed=0.2, yaw=0.0, pitch=stairs, roll=None)  # roll open loop
 
         out[nat] = loop.run(1.2, native=nat)  # compiled (or Python) up to 1.2 s ...
         out[nat]["next"] = loop.run(0.5, native=False)  # ... then the per-step Python loop on the same objects
-    _assert_same_run(out["loop"], out[False])
-    _assert_same_run(out["loop"]["next"], out[False]["next"])
-    assert out["loop"]["command"][-1, 3] == 0.0  # the open-loop roll channel held its output
+    _assert_same_run(out[True], out[False])
+    _assert_same_run(out[True]["next"], out[False]["next"])
+    assert out[True]["command"][-1, 3] == 0.0  # the open-loop roll channel held its output
 
 
-def test_compiled_loop_is_the_default_and_faster_path_choice():
+def test_compiled_loop_is_the_default():
+    """The default run is the compiled loop where it applies (the same run as native=True to the bit);
+    native=True says why it cannot run, e.g. with RK4."""
     from robofish_mj import closedloop
     from robofish_mj.native import loop_kernel as native_loop
     from robofish_mj.control.paths import p2
 
     assert native_loop.available()
     loop = _tracking_loop(p2())
-    a = loop.run(0.5)  # default: the compiled loop where it applies
+    a = loop.run(0.5)
     loop = _tracking_loop(p2())
-    b = loop.run(0.5, native="block")
-    _assert_same_run(a, b)
+    b = loop.run(0.5, native=True)
+    _assert_same_run(a, b, atol=0.0)
     with pytest.raises(ValueError, match="native must be"):
-        loop.run(0.1, native="fast")
+        loop.run(0.1, native="loop")
     rk4 = closedloop.ClosedLoop(DEFAULT.replace(integrator="RK4"))
     rk4.reset(speed=0.1)
     rk4.autopilot.hold(speed=0.1)
-    with pytest.raises(ValueError, match="native='loop' cannot run here"):
-        rk4.run(0.05, native="loop")
+    with pytest.raises(ValueError, match="native=True cannot run here: .*other than RK4"):
+        rk4.run(0.05, native=True)
 
 
 def test_compiled_loop_blow_up_names_time_and_cause():
     from robofish_mj import closedloop
     from robofish_mj.control.paths import p2
-    from robofish_mj.swim import DivergenceError
+    from robofish_mj.plant import DivergenceError
 
     loop = _tracking_loop(p2())
 
@@ -272,7 +251,7 @@ def test_compiled_loop_blow_up_names_time_and_cause():
         stepper.data.qpos[3] = np.nan
 
     with pytest.raises(DivergenceError, match=r"simulation diverged at t = 0\.10\d s: MuJoCo warning mjWARN_BADQPOS"):
-        loop.run(1.0, native="loop", driver=driver)
+        loop.run(1.0, native=True, driver=driver)
     assert isinstance(loop, closedloop.ClosedLoop)
 
 
@@ -299,13 +278,13 @@ def test_compiled_loop_with_a_frame_driver():
         for k in range(1, 45):
             stepper.advance_to(k / 30)
 
-    out = {nat: _tracking_loop(p2()).run(1.6, native=nat, driver=driver) for nat in (False, "loop")}
-    _assert_same_run(out["loop"], out[False])
+    out = {nat: _tracking_loop(p2()).run(1.6, native=nat, driver=driver) for nat in (False, True)}
+    _assert_same_run(out[True], out[False])
 
 
 def test_python_control_callback_keeps_the_per_step_loop():
     """A Python mjcb_control cannot run inside compiled code: the default path falls back to the
-    per-step loop (same result as native=False), and native='loop' says why it cannot run."""
+    per-step loop (same result as native=False), and native=True says why it cannot run."""
     from robofish_mj.control.paths import p2
 
     calls = []
@@ -316,7 +295,7 @@ def test_python_control_callback_keeps_the_per_step_loop():
         assert len(calls) >= 200  # the callback ran at every step
         b = loops[1].run(0.2, native=False)
         with pytest.raises(ValueError, match="no Python control callback"):
-            loops[2].run(0.1, native="loop")
+            loops[2].run(0.1, native=True)
     finally:
         mujoco.set_mjcb_control(None)
     _assert_same_run(a, b, atol=0.0)
@@ -337,4 +316,4 @@ def test_compiled_loop_refuses_outputs_beyond_the_gait_ranges():
     loop.reset(speed=0.1)
     loop.autopilot.hold(speed=0.1)
     with pytest.raises(ValueError, match="output limits"):
-        loop.run(0.1, native="loop")
+        loop.run(0.1, native=True)

@@ -96,5 +96,41 @@ def test_plant_steps_with_the_hydrodynamics_and_checks():
             fish.check()
     bare = plant.Plant(DEFAULT)
     bare.place((0.0, 0.0, 0.5))
-    bare.step(200)  # no buoyancy outside the block: the fish falls
-    assert bare.state.position_ned(bare.data)[2] > 0.5 + 0.5 * 9.81 * 0.2 ** 2 * 0.9
+    bare.step(200)  # no buoyancy outside the block: the fish sinks, slower than free fall (MuJoCo's own drag)
+    assert 0.55 < bare.state.position_ned(bare.data)[2] < 0.5 + 0.5 * 9.81 * 0.2 ** 2
+
+
+def _stepping_places() -> set[tuple[str, str]]:
+    """(module, enclosing function) of every call into MuJoCo's stepper in the library outside
+    commands/: mj_step, mj_step1, mj_step2 and rollout calls, and mj_step's address taken for
+    compiled code (``lib.mj_step``)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(plant.__file__).resolve().parent
+    names = {"mj_step", "mj_step1", "mj_step2", "rollout"}
+    places = set()
+    for path in root.rglob("*.py"):
+        rel = path.relative_to(root)
+        if rel.parts[0] == "commands":
+            continue
+        tree = ast.parse(path.read_text())
+
+        def visit(node, where):
+            for child in ast.iter_child_nodes(node):
+                here = f"{where}.{child.name}" if isinstance(child, (ast.FunctionDef, ast.ClassDef)) else where
+                if isinstance(child, ast.Attribute) and child.attr in names:
+                    if isinstance(node, ast.Call) and node.func is child or child.attr == "mj_step":
+                        places.add((".".join(rel.with_suffix("").parts), where.lstrip(".")))
+                visit(child, here)
+
+        visit(tree, "")
+    return places
+
+
+def test_stepping_lives_in_three_places():
+    """Everything that steps the fish goes through plant.advance, the batch path's rollout or the
+    compiled closed loop (which calls mj_step from machine code): no other module steps MuJoCo."""
+    places = _stepping_places()
+    assert len(places) <= 3, sorted(places)
+    assert ("plant", "advance") in places

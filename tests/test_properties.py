@@ -14,12 +14,13 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from robofish_mj import tasks
 from robofish_mj.params import DEFAULT, MAX_TIMESTEP
-from robofish_mj.swim import DivergenceError, OpenLoop
+from robofish_mj.plant import DivergenceError
+from robofish_mj.openloop import OpenLoop
 
 SETTINGS = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
@@ -130,11 +131,11 @@ def invalid_change(draw):
 def test_invalid_params_raise_value_error_naming_the_field(change):
     key, bad = change
     lo = RANGES[key][1]
-    if isinstance(bad, float) and math.isfinite(bad) and bad < 0 <= lo and lo == 0.0 and key.endswith("phase_lag"):
-        return
+    # a phase lag in [-pi, pi] is valid whatever the drawn sign: not an invalid example (discarded, counted)
+    assume(not (key.endswith("phase_lag") and isinstance(bad, float) and -math.pi <= bad <= math.pi))
+    assume(not (isinstance(bad, float) and math.isfinite(bad) and bad < 0 <= lo and lo == 0.0
+                and key.endswith("phase_lag")))
     section, field = key.split("__")
-    if key.endswith("phase_lag") and isinstance(bad, float) and -math.pi <= bad <= math.pi:
-        return
     with pytest.raises(ValueError, match=rf"{section}\.{field}"):
         DEFAULT.replace(**{key: bad})
 
@@ -192,8 +193,7 @@ def test_extreme_actions_are_refused_or_clipped_never_nan(case, data):
         assert env.physics.time() == t
         return
     ts = env.step(a)
-    if ts.first():  # the previous episode ended: step() reset
-        return
+    assume(not ts.first())  # the previous episode ended and step() reset: nothing to check (discarded)
     assert env.physics.time() == pytest.approx(t + 0.01)
     for v in ts.observation.values():
         assert np.all(np.isfinite(v))
@@ -236,7 +236,7 @@ def test_check_finite_catches_a_huge_finite_velocity():
     import mujoco
 
     from robofish_mj import model as fishmodel
-    from robofish_mj.swim import check_finite
+    from robofish_mj.plant import check_finite
 
     m = fishmodel.load()
     d = mujoco.MjData(m)

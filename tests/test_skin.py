@@ -14,7 +14,7 @@ import mujoco
 from robofish_mj import cli, hydro, skin
 from robofish_mj import model as fishmodel
 from robofish_mj.params import DEFAULT
-from robofish_mj.swim import open_loop_controls
+from robofish_mj.openloop import open_loop_controls
 
 
 @pytest.fixture(scope="module")

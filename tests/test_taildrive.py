@@ -123,10 +123,10 @@ def test_frequency_changes_are_phase_continuous():
 
 def test_servos_track_the_top_of_the_frequency_range():
     """At f_max (8 Hz) the servos still follow the references: joint amplitudes within 5 % of them."""
-    from robofish_mj import swim
+    from robofish_mj import openloop
 
     hi = DEFAULT.gait.frequency_range_Hz[1]
-    tr = swim.simulate(DEFAULT.replace(gait__frequency=hi), gait="forward", duration=4.0)
+    tr = openloop.simulate(DEFAULT.replace(gait__frequency=hi), gait="forward", duration=4.0)
     m = tr.t > 2.0
     amp = 0.5 * (tr.joint_angles[m, :3].max(axis=0) - tr.joint_angles[m, :3].min(axis=0))
     np.testing.assert_allclose(np.degrees(amp), DEFAULT.gait.amplitudes_deg, rtol=0.05)

@@ -348,12 +348,12 @@ def test_autopilot_through_env_matches_closedloop_short():
 
 
 @slow
-def test_autopilot_through_env_reproduces_cli_track_p2():
-    """3-D RMSE of P2 through the env within 5 % of ``experiments.run_track`` (what ``robofish track p2`` runs)."""
-    from robofish_mj.experiments import run_track
-
+def test_autopilot_through_env_reproduces_cli_track_p2(paper_tracks):
+    """3-D RMSE of P2 through the env within 5 % of ``experiments.run_track`` (what ``robofish track p2`` runs;
+    the session's run of it, conftest.py, shared with test_guidance.py)."""
     duration = 64.0
-    cli = run_track(paths.p2(), duration=duration)
+    cli = paper_tracks["p2"]
+    assert cli.duration_s == duration
     # with the CLI's read-out timing, and with the env's default (fresh observations)
     for timing in (CLI_TIMING, {}):
         env = tasks.load("track_p2", {"random": 0, **NO_NOISE}, {"time_limit": duration, **timing})

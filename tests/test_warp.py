@@ -2,7 +2,7 @@
 
 The references are read at run time: ``hydro.fin_forces_core`` for the force law,
 ``hydro.Hydro`` (the Python callback) for the passive forces and the mass matrix
-at identical states, and ``batch.simulate`` (C MuJoCo with the native callback)
+at identical states, and ``openloop.simulate_batch`` (C MuJoCo with the native callback)
 for the swims, so the checks follow any change to the laws or the model.
 Warp integrates in float32, C MuJoCo in float64. Only the open loop is ported.
 """
@@ -15,11 +15,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from robofish_mj import batch, cli, hydro
+from robofish_mj import cli, hydro, openloop
 from robofish_mj import model as fishmodel
 from robofish_mj import warp as fishwarp
 from robofish_mj.params import DEFAULT
-from robofish_mj.swim import DivergenceError
+from robofish_mj.plant import DivergenceError
 
 needs_warp = pytest.mark.skipif(
     not fishwarp.available(), reason="mujoco_warp is not importable: pip install 'robofish-mj[gpu]'"
@@ -207,7 +207,7 @@ def test_swims_track_c_mujoco():
     mean speed and yaw rate over 5 s within 1 %, thrust and power per sample to 1e-4 of their range."""
     gaits = ["forward", "ccw"]
     warp_runs = fishwarp.simulate(DEFAULT, gaits=gaits, duration=5.0, record_every=10, device="cpu")
-    c_runs = batch.simulate(DEFAULT, gaits=gaits, duration=5.0, record_every=10)
+    c_runs = openloop.simulate_batch(DEFAULT, gaits=gaits, duration=5.0, record_every=10)
     for g, w, c in zip(gaits, warp_runs, c_runs):
         tw, tc = w.trajectory, c.trajectory
         np.testing.assert_allclose(tw.t, tc.t, rtol=0, atol=1e-9)
@@ -230,7 +230,7 @@ def test_each_run_swims_from_rest():
     from robofish_mj.warp.batch import FishBatch
 
     m = fishmodel.load(DEFAULT)
-    ctrl = np.stack([batch.open_loop_controls(m, DEFAULT, g, 20) for g in ("forward", "ccw")])
+    ctrl = np.stack([openloop.control_rows(m, DEFAULT, g, 20) for g in ("forward", "ccw")])
     fb = FishBatch([DEFAULT, DEFAULT], ctrl, [0, 1], record_every=5, device="cpu")
     first, second = fb.run(), fb.run()
     assert first.shape == (5, 2, second.shape[2])

@@ -27,13 +27,13 @@
          (no image file); the plain grains below are what robofish.xml alone or skin=False shows -->
     <texture name="sand" type="2d" builtin="flat" mark="random" random="0.3" rgb1="0.62 0.56 0.42"
              markrgb="0.5 0.45 0.34" width="64" height="64"/>
-    <material name="seabed" texture="sand" texrepeat="24 24" reflectance="0"/>
+    <material name="seabed" texture="sand" texrepeat="48 48" reflectance="0"/>
   </asset>
 
   <worldbody>
     <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true" diffuse="0.8 0.85 0.8" specular="0.3 0.3 0.3"
            castshadow="false"/>
-    <geom name="floor" type="plane" pos="0 0 -4" size="30 30 1" material="seabed" contype="0" conaffinity="0" group="0"/>
+    <geom name="floor" type="plane" pos="0 0 -4" size="60 60 2" material="seabed" contype="0" conaffinity="0" group="0"/>
     <camera name="overview" pos="0 -6 1.0" xyaxes="1 0 0 0 0.3 1" fovy="60"/>
     <!-- follows the fish's COM (a world camera's subtree is the whole model) from 1.2 m above -->
     <camera name="top" mode="trackcom" pos="0 0 1.2" xyaxes="1 0 0 0 1 0" fovy="60"/>

@@ -8,7 +8,7 @@ Measures, on the default fish (same model, same integrator for every rate):
 * the closed-loop real-time factor (simulated s per wall s) of tracking P2 (64 s) with
   the autopilot (``robofish_mj.experiments.run_track``; compiled loop with numba), and
   what the physics alone gives at P2's swimming speed;
-* batch scaling: a batch of fish through ``robofish_mj.batch``'s rollout on 1 and N threads;
+* batch scaling: a batch of fish through ``robofish_mj.openloop``'s rollout on 1 and N threads;
 * frame time of a 640x480 render (``robofish_mj.render``), skipped with a note
   when it or an OpenGL context is unavailable.
 
@@ -48,7 +48,7 @@ def machine() -> dict:
 def _rollout_setup(params=None, nstep: int = 5000):
     import mujoco
 
-    from .. import batch
+    from .. import openloop
     from .. import model as fishmodel
     from ..params import DEFAULT
 
@@ -59,7 +59,7 @@ def _rollout_setup(params=None, nstep: int = 5000):
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state = np.zeros(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, d, state, spec)
-    ctrl = batch.open_loop_controls(m, p, "forward", nstep)
+    ctrl = openloop.control_rows(m, p, "forward", nstep)
     return m, p, state, ctrl
 
 
@@ -143,10 +143,10 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
         import mujoco
         from mujoco import rollout
 
-        from .. import batch
+        from .. import openloop
 
         m, p, state, _ = _rollout_setup(nstep=1)
-        ctrl = batch.open_loop_controls(m, p, "forward", 12000, amplitude_scale=speed_to_drive(0.4))
+        ctrl = openloop.control_rows(m, p, "forward", 12000, amplitude_scale=speed_to_drive(0.4))
 
         def physics() -> float:
             with hydro.installed(m, p, native=True):

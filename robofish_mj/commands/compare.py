@@ -90,10 +90,10 @@ def register(sub) -> None:
 
 def _mujoco_simulate():
     try:
-        return importlib.import_module("robofish_mj.swim").simulate
+        return importlib.import_module("robofish_mj.openloop").simulate
     except ModuleNotFoundError as exc:
-        if exc.name == "robofish_mj.swim":
-            raise RuntimeError("robofish_mj.swim (the MuJoCo run) is not available in this installation") from None
+        if exc.name == "robofish_mj.openloop":
+            raise RuntimeError("robofish_mj.openloop (the MuJoCo run) is not available in this installation") from None
         raise
 
 

@@ -13,7 +13,7 @@ Objectives (value in SI units):
     cost_of_transport   minimise CoT = P / (m g U) (-, as in ``robofish sweep``)
                         among gaits swimming at least ``--target-speed`` m/s.
     head_steadiness     minimise the head's yaw oscillation, RMS about its trend
-                        (deg, ``batch.head_yaw_rms_deg``), among gaits swimming at
+                        (deg, ``openloop.head_yaw_rms_deg``), among gaits swimming at
                         least ``--target-speed`` m/s.
 
 Variables, each searched inside its box (cma's bound transform; every candidate
@@ -38,7 +38,7 @@ it below every feasible candidate of its generation, by how far it is off
 ``--budget`` counts the candidates the search simulates; the baseline (the
 default gait of ``params.Gait`` and the paper's links, each value clipped into
 its box) is one swim more, in the first batch, and the search's start. The best gait is then swum again through the path of
-``robofish swim`` (``swim.simulate``) and its ``swim_command`` re-simulates it by
+``robofish swim`` (``openloop.simulate``) and its ``swim_command`` re-simulates it by
 hand.
 
 JSON keys (``--json``):
@@ -52,7 +52,7 @@ JSON keys (``--json``):
     max_abs_pitch_deg, max_abs_joint_deg, strouhal, tail_amplitude_m,
     mean_power_W; swim_command}; null if no candidate was feasible),
     improved (a candidate beat the feasible baseline),
-    resimulated (the best swum by ``swim.simulate``: surge_speed_mps,
+    resimulated (the best swum by ``openloop.simulate``: surge_speed_mps,
     head_yaw_rms_deg, max_abs_roll_deg, max_abs_pitch_deg, max_abs_joint_deg,
     value (null for cost_of_transport: swim does not record actuator power),
     relative_difference of the surge speed), evaluations, generations, popsize,
@@ -333,18 +333,18 @@ def optimize(problem: Problem, *, budget: int, duration: float, seed: int, backe
 
 
 def resimulate(problem: Problem, best: dict, duration: float):
-    """Swim the best design through ``swim.simulate`` (the path of ``robofish swim``).
+    """Swim the best design through ``openloop.simulate`` (the path of ``robofish swim``).
 
     Returns:
         (metrics dict, Trajectory).
     """
-    from .. import batch, swim
+    from .. import openloop
 
     c = Candidate.from_dict(best)
-    traj = swim.simulate(problem.fish(c), gait="forward", duration=duration)
+    traj = openloop.simulate(problem.fish(c), gait="forward", duration=duration)
     s = traj.summary()
-    s["head_yaw_rms_deg"] = batch.head_yaw_rms_deg(traj)
-    s["max_abs_joint_deg"] = batch.max_abs_joint_deg(traj)
+    s["head_yaw_rms_deg"] = openloop.head_yaw_rms_deg(traj)
+    s["max_abs_joint_deg"] = openloop.max_abs_joint_deg(traj)
     key = OBJECTIVES[problem.objective][0]
     out = {k: s[k] for k in ("surge_speed_mps", "head_yaw_rms_deg", "max_abs_roll_deg", "max_abs_pitch_deg",
                              "max_abs_joint_deg")}

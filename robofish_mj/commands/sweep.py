@@ -2,7 +2,7 @@
 
 Every grid point is a forward swim from rest (optionally also over the phase
 lag Delta), run in parallel with ``mujoco.rollout`` on all cores
-(:mod:`robofish_mj.batch`). Writes a CSV with one row per point and heatmap
+(:mod:`robofish_mj.openloop`). Writes a CSV with one row per point and heatmap
 PNGs of surge speed, fin thrust, Strouhal number and cost of transport
 (<prefix>_<column>.png; with several phase lags, one set per lag, _lag<deg>deg).
 

@@ -50,7 +50,7 @@ def _float_tuple(name: str, n: int, lo: float, hi: float, unit: str):
 
 
 def register(sub) -> None:
-    from ..swim import GAITS
+    from ..openloop import GAITS
 
     p = sub.add_parser(
         "swim",
@@ -81,7 +81,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import swim
+    from .. import openloop
     from ..params import DEFAULT
 
     kw = {}
@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         ))
         traj = result["trajectory"]
     else:
-        traj = swim.simulate(params, gait=args.gait, duration=duration, progress=bar.update)
+        traj = openloop.simulate(params, gait=args.gait, duration=duration, progress=bar.update)
     bar.close()
     summary = traj.summary()
     if args.video:

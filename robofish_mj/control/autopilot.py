@@ -39,7 +39,8 @@ from .guidance import horizontal_curvature, tangent_angles
 from .paths import Path, get_path
 from .rlc import ReachingLawController, RLCGains, RLCState
 
-__all__ = ["CHANNELS", "SPEED_LAWS", "yaw_gains", "AutopilotConfig", "Measurement", "Command", "References", "Autopilot"]
+__all__ = ["CHANNELS", "SPEED_LAWS", "yaw_gains", "AutopilotConfig", "Measurement", "Command", "References", "Autopilot",
+           "AutopilotState", "next_sample_time"]
 
 CHANNELS = ("speed", "yaw", "pitch", "roll")
 SPEED_LAWS = ("paper", "along_track")  # AutopilotConfig.speed_law
@@ -245,6 +246,36 @@ class References:
     speed_feedback: float
 
 
+@dataclass(frozen=True)
+class AutopilotState:
+    """The autopilot's memory between two samples (:meth:`Autopilot.state` / :meth:`Autopilot.load_state`).
+
+    Attributes:
+        controllers: the four channels' :class:`RLCState`, in CHANNELS order.
+        speed_buffer: the speed filter's ring buffer (n, 1) (m/s) (a copy).
+        speed_count: samples the speed filter has seen.
+        references: the references of the last sample (None before the first).
+        turn_ff: the turning bias fed forward at the last sample (rad).
+        t0: time of the first sample (s), None before it; the sample clock counts T_s from it.
+        t_last: time of the last update (s), None before it.
+        next_sample: when the next sample is due (s) (:func:`next_sample_time`; -inf before the first).
+    """
+
+    controllers: tuple
+    speed_buffer: np.ndarray
+    speed_count: int
+    references: References | None
+    turn_ff: float
+    t0: float | None
+    t_last: float | None
+    next_sample: float
+
+
+def next_sample_time(t0: float, t: float, sample_time: float) -> float:
+    """The sample clock: the first sample time after a sample at t (s), counting T_s periods from t0 (s)."""
+    return t0 + (math.floor((t - t0) / sample_time + 1e-6) + 1) * sample_time
+
+
 class Autopilot:
     """Guidance plus four RLC channels, sampled every T_s (docs/model.md, "Guidance and control",
     "Correction: reaching law" and "Correction: guidance"; docs/decisions.md, "Control channels").
@@ -368,42 +399,31 @@ class Autopilot:
 
     def _mark_sample(self, t: float) -> None:
         # the sample clock: T_s periods counted from the first sample
-        ts = self._config.sample_time
         if self._t0 is None:
             self._t0 = t
-        k = math.floor((t - self._t0) / ts + 1e-6) + 1
-        self._next_sample = self._t0 + k * ts
+        self._next_sample = next_sample_time(self._t0, t, self._config.sample_time)
         self._t_last = t
 
-    # --- memory, for a compiled loop (robofish_mj.native.loop_kernel) -----------------
-    def memory(self) -> tuple[np.ndarray, np.ndarray, int]:
-        """(rlc (4, 4), speed buffer (n, 1), speed count): the controllers' [u, e_prev, S, saturated]
-        in CHANNELS order (a copy) and the speed filter's ring buffer (the array itself) and count."""
-        rlc = np.array([[c.state.u, c.state.e_prev, c.state.s, float(c.state.saturated)]
-                        for c in (self._controllers[name] for name in CHANNELS)], dtype=float)
-        return rlc, self._speed_buffer, self._speed_count
+    # --- memory (the mj_getState idiom: a compiled loop copies it out and back) ---------
+    def state(self) -> AutopilotState:
+        """The memory between samples, as a frozen value (arrays copied)."""
+        return AutopilotState(
+            controllers=tuple(self._controllers[name].state for name in CHANNELS),
+            speed_buffer=self._speed_buffer.copy(), speed_count=self._speed_count, references=self._references,
+            turn_ff=self._turn_ff, t0=self._t0, t_last=self._t_last, next_sample=self._next_sample)
 
-    def restore(self, rlc: np.ndarray, speed_count: int, references: np.ndarray, t_first: float, t_last: float,
-                turn_ff: float = 0.0) -> None:
-        """Take back the memory after samples at t_first .. t_last (s) ran elsewhere (same laws, compiled).
-
-        Args:
-            rlc: (4, 4) controller rows as :meth:`memory` gives them.
-            speed_count: samples the speed buffer has seen (the buffer was updated in place).
-            references: (5,) the last sample's speed, yaw, pitch, roll references (NaN = open loop)
-                and speed feedback.
-            turn_ff: the last sample's turning bias fed forward (rad).
-        """
-        for name, row in zip(CHANNELS, rlc):
-            self._controllers[name]._state = RLCState(u=float(row[0]), e_prev=float(row[1]), s=float(row[2]),
-                                                       saturated=bool(row[3]))
-        self._speed_count = int(speed_count)
-        if self._t0 is None:
-            self._t0 = float(t_first)
-        self._mark_sample(float(t_last))
-        ref = [None if math.isnan(x) else float(x) for x in references[:4]]
-        self._references = References(*ref, speed_feedback=float(references[4]))
-        self._turn_ff = float(turn_ff)
+    def load_state(self, state: AutopilotState) -> None:
+        """Carry on from ``state`` (e.g. the memory a compiled loop advanced through the same laws)."""
+        if state.speed_buffer.shape != self._speed_buffer.shape:
+            raise ValueError(f"state.speed_buffer must have shape {self._speed_buffer.shape}, "
+                             f"got {state.speed_buffer.shape}")
+        for name, rlc in zip(CHANNELS, state.controllers):
+            self._controllers[name].load_state(rlc)
+        self._speed_buffer[:] = state.speed_buffer
+        self._speed_count = int(state.speed_count)
+        self._references = state.references
+        self._turn_ff = float(state.turn_ff)
+        self._t0, self._t_last, self._next_sample = state.t0, state.t_last, float(state.next_sample)
         self._command = self._current_command()
 
     def setpoint_samples(self, t) -> np.ndarray:

@@ -53,7 +53,6 @@ import math
 from collections import OrderedDict
 from pathlib import Path
 
-import mujoco
 import numpy as np
 from dm_control.rl import control
 from dm_control.suite import base
@@ -62,8 +61,8 @@ from dm_env import specs
 
 from .. import native as _native
 from .. import taildrive
-from ..model import NED_FLIP
 from ..params import DEFAULT, FishParams
+from ..plant import place
 from ..taildrive import tail_drive
 from .physics import Physics
 
@@ -93,15 +92,6 @@ COMMAND_MAXIMUM = np.array([2.5, math.radians(20.0), 0.015, 0.012])
 POSITION_NOISE = 0.01  # m, default half-width of the initial position perturbation per axis
 HEADING_NOISE = math.radians(2.0)  # rad, default half-width of the initial yaw perturbation
 GAIT = "forward"  # tail pattern the command modulates
-
-
-def _quat_zy(yaw: float, pitch: float) -> np.ndarray:
-    """MuJoCo quaternion of NED yaw psi then pitch theta (R_mj = F R_ned F flips both angles)."""
-    qz = np.array([math.cos(-yaw / 2), 0.0, 0.0, math.sin(-yaw / 2)])
-    qy = np.array([math.cos(-pitch / 2), 0.0, math.sin(-pitch / 2), 0.0])
-    q = np.zeros(4)
-    mujoco.mju_mulQuat(q, qz, qy)
-    return q
 
 
 def _plan_numpy(drive, phase: float, step: float, t0: float, dt: float, omega: float, amp: float, bias: float,
@@ -238,19 +228,12 @@ class FishTask(base.Task):
     def initialize_episode(self, physics) -> None:
         """Keyframe 'rest', then the task's pose + noise, velocity along the body x axis."""
         m, d = physics.model.ptr, physics.data.ptr
-        mujoco.mj_resetDataKeyframe(m, d, 0)
         pos, yaw, pitch, speed = self.initial_pose(physics)
         pos = np.asarray(pos, dtype=float) + self.random.uniform(-1.0, 1.0, 3) * self.position_noise
         yaw = float(yaw) + float(self.random.uniform(-1.0, 1.0)) * self.heading_noise
         self.initial_position, self.initial_yaw = pos, yaw
         ids = physics.fish_ids
-        a = ids.root_qpos
-        d.qpos[a + 3:a + 7] = _quat_zy(yaw, pitch)
-        mujoco.mj_kinematics(m, d)
-        d.qpos[a:a + 3] += NED_FLIP @ pos - d.site_xpos[ids.cb_site]
-        mujoco.mj_kinematics(m, d)
-        v = ids.root_dof
-        d.qvel[v:v + 3] = d.xmat[ids.head].reshape(3, 3) @ np.array([speed, 0.0, 0.0])
+        place(m, d, ids, pos, yaw, pitch, speed)
         self._command = np.zeros(4)
         self._plan = None
         self._sub = 0

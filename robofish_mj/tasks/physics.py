@@ -21,10 +21,10 @@ pieces of plumbing that belong to the simulated world, not to a task:
   rerun through the hook, one step at a time, so a divergence is reported
   (time, cause, state) exactly as by the per-step loop.
 * divergence detection: every step / forward (``check_invalid_state``) raises
-  :class:`DivergenceError` (a ``swim.DivergenceError`` and a dm_control
+  :class:`DivergenceError` (a ``plant.DivergenceError`` and a dm_control
   ``PhysicsError``) naming the simulated time and the cause when MuJoCo warns
   (any ``data.warning``: a NaN/inf/huge qpos, qvel or qacc, after which MuJoCo
-  has reset the state), the state is non-finite or |qvel| > ``swim.MAX_QVEL``,
+  has reset the state), the state is non-finite or |qvel| > ``plant.MAX_QVEL``,
   and re-raises an exception the Python hydrodynamics callback swallowed.
   Inside dm_control's ``suppress_physics_errors()`` it logs instead. After the
   error the episode is over: call ``reset()``.
@@ -47,27 +47,23 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control as _control
 
-from .. import hydro
+from .. import hydro, plant
 from .. import model as fishmodel
 from ..model import NED_FLIP
 from ..params import DEFAULT, FishParams
-from .. import swim
-from ..swim import FishState
+from ..plant import FishState, Readout, advance
 
 __all__ = ["Physics", "DivergenceError", "SubstepPlan", "Readout"]
 
 
-class DivergenceError(swim.DivergenceError, _control.PhysicsError):
+class DivergenceError(plant.DivergenceError, _control.PhysicsError):
     """A task's simulation blew up: "simulation diverged at t = T s: CAUSE".
 
-    Both a :class:`robofish_mj.swim.DivergenceError` and dm_control's
+    Both a :class:`robofish_mj.plant.DivergenceError` and dm_control's
     ``PhysicsError`` (what RL loops catch to restart an episode).
     """
 
 
-_FLIP = np.diag(NED_FLIP).copy()  # NED_FLIP is diagonal, entries +-1
-_FLIP2 = np.outer(_FLIP, _FLIP)
-assert np.array_equal(np.diag(_FLIP), NED_FLIP)
 _INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION  # everything mj_step reads: state, ctrl, warm start
 
 
@@ -85,16 +81,6 @@ class SubstepPlan:
 
     def substep_advance(self, physics, nstep: int) -> None:  # pragma: no cover - protocol
         pass
-
-
-class Readout:
-    """The common read-outs of one state (the same values as the Physics' methods), computed once.
-
-    Attributes: position (3,) NED m; rotation (3, 3) body-to-earth NED; euler (3,) rad;
-    velocity (6,) body NED; joint_angles (4,) rad; ballast (2,) m; fin_thrust (N).
-    """
-
-    __slots__ = ("position", "rotation", "euler", "velocity", "joint_angles", "ballast", "fin_thrust")
 
 
 class Physics(dm_mujoco.Physics):
@@ -141,11 +127,6 @@ class Physics(dm_mujoco.Physics):
             self._hydro = stack.enter_context(hydro.installed(model_ptr, self._params or DEFAULT))
             self._hydro_stack = stack
             self._state = FishState(model_ptr)
-            ids = self._state.ids
-            self._cb_site, self._head = int(ids.cb_site), int(ids.head)
-            self._chain_qpos = np.array(ids.chain_qpos, dtype=np.intp)
-            self._ballast_qpos = np.array(ids.ballast_qpos, dtype=np.intp)
-            self._vel = np.zeros(6)
         self._block = None
         super()._reload_from_data(data)
 
@@ -216,16 +197,12 @@ class Physics(dm_mujoco.Physics):
             for _ in range(nstep):
                 hook(self)
                 t = d.time
-                if split:  # mj_step1 of this state ran at the end of the previous call / forward
-                    mujoco.mj_step2(m, d)
-                    mujoco.mj_step1(m, d)
-                else:
-                    mujoco.mj_step(m, d)
+                advance(m, d, 1, split=split)  # split: mj_step1 of this state ran at the end of the previous call
                 if d.time <= t:  # MuJoCo met a bad state and reset the data: stop, report this step
                     self._diverged_at = t + dt
                     return
             if self.legacy_step and not split:
-                mujoco.mj_step1(m, d)
+                advance(m, d, 0, split=True)  # RK4: the final mj_step1 of legacy_step
 
     def _block_control(self, nrow: int):
         """The BlockControl of this model / data (all actuators), or None without numba."""
@@ -279,8 +256,7 @@ class Physics(dm_mujoco.Physics):
                 # the first step as the per-step loop: mj_step1 of this state ran at the end of the
                 # previous call (the state may have been edited since); its mj_step1 checks the result
                 d.ctrl[:] = rows[0]
-                mujoco.mj_step2(m, d)
-                mujoco.mj_step1(m, d)  # (its control callback writes rows[1])
+                advance(m, d, 1, split=True)  # (its mj_step1's control callback writes rows[1])
                 first = 1
                 if d.time <= t0 or (warnings != before).any():
                     block = None
@@ -289,12 +265,9 @@ class Physics(dm_mujoco.Physics):
                 mujoco.mj_getState(m, d, snap, _INTEGRATION)
                 t1 = d.time
                 if not legacy:
-                    mujoco.mj_step(m, d, n)
+                    advance(m, d, n)
                 elif n > 1:
-                    mujoco.mj_step2(m, d)
-                    if n > 2:
-                        mujoco.mj_step(m, d, n - 2)  # rows[k] written in step k's mj_step1 part
-                    mujoco.mj_step1(m, d)
+                    advance(m, d, n - 1, split=True)  # rows[k] written in step k's mj_step1 part
         if block is None:  # the first step warned: as the per-step loop from here
             plan.substep_advance(self, 1)
             if d.time <= t0:  # MuJoCo reset the state: stop, report this step
@@ -306,7 +279,7 @@ class Physics(dm_mujoco.Physics):
             mujoco.mj_setState(m, d, snap, _INTEGRATION)
             warnings[:] = snap_warnings
             if legacy:
-                mujoco.mj_step1(m, d)  # this state passed these checks without a warning before
+                advance(m, d, 0, split=True)  # mj_step1: this state passed its checks without a warning before
             if first:
                 plan.substep_advance(self, first)
             self._step_loop(self.substep_control, n - first, start=(before, t0))
@@ -319,7 +292,7 @@ class Physics(dm_mujoco.Physics):
     def check_invalid_state(self, *, _start=None):
         """Raise :class:`DivergenceError` (time and cause) if the block leaves the state invalid.
 
-        Invalid: a new MuJoCo warning, a non-finite state, |qvel| > swim.MAX_QVEL, or an
+        Invalid: a new MuJoCo warning, a non-finite state, |qvel| > plant.MAX_QVEL, or an
         exception swallowed by the Python hydrodynamics callback (re-raised as RuntimeError).
         Inside ``suppress_physics_errors()`` the message is logged instead of raised.
         """
@@ -345,12 +318,12 @@ class Physics(dm_mujoco.Physics):
             except RuntimeError as exc:
                 raise RuntimeError(f"at t = {t:.3f} s: {exc}") from exc.__cause__
         # fast accept (no new warning, finite qpos, |qvel| <= MAX_QVEL: a NaN fails both tests), else the full check
-        if not (d.warning.number != before).any() and np.abs(d.qvel).max() <= swim.MAX_QVEL \
+        if not (d.warning.number != before).any() and np.abs(d.qvel).max() <= plant.MAX_QVEL \
                 and math.isfinite(d.qpos.sum()):
             return
         try:
-            swim.check_finite(d, t, before=before)
-        except swim.DivergenceError as exc:
+            plant.check_finite(d, t, before=before)
+        except plant.DivergenceError as exc:
             if self._warnings_cause_exception:
                 raise DivergenceError(str(exc)) from None
             logging.warning("%s", exc)
@@ -374,19 +347,8 @@ class Physics(dm_mujoco.Physics):
     def readout(self) -> Readout:
         """All common read-outs of the current state at once (:class:`Readout`), from precomputed
         indices; the same values as the methods below (which a task may cache per control step)."""
-        d = self.data.ptr
-        r = Readout()
-        r.position = d.site_xpos[self._cb_site] * _FLIP  # = NED_FLIP @ x (a diagonal of +-1: exact)
-        r.rotation = d.xmat[self._head].reshape(3, 3) * _FLIP2  # = NED_FLIP @ R @ NED_FLIP
-        r.euler = np.array(swim.euler_zyx(r.rotation))
-        vel = self._vel
-        mujoco.mj_objectVelocity(self.model.ptr, d, mujoco.mjtObj.mjOBJ_SITE, self._cb_site, vel, 1)
-        r.velocity = np.array([vel[3], -vel[4], -vel[5], vel[0], -vel[1], -vel[2]])
-        qpos = d.qpos
-        r.joint_angles = qpos[self._chain_qpos]
-        r.ballast = qpos[self._ballast_qpos]
-        r.fin_thrust = float(self._hydro.last[6]) if self._hydro is not None else 0.0
-        return r
+        h = self._hydro
+        return self._state.read(self.data.ptr, h.last[6] if h is not None else 0.0)
 
     def position_ned(self) -> np.ndarray:
         """Centre of buoyancy in NED (m), (3,)."""

@@ -1,7 +1,7 @@
 """MuJoCo Warp batch backend: thousands of open-loop fish stepped at once, on CUDA or Warp's CPU device.
 
-``robofish_mj.warp.simulate`` has the interface of :func:`robofish_mj.batch.simulate`
-and returns the same :class:`robofish_mj.batch.FishRun` records; the hydrodynamics
+``robofish_mj.warp.simulate`` has the interface of :func:`robofish_mj.openloop.simulate_batch`
+and returns the same :class:`robofish_mj.openloop.FishRun` records; the hydrodynamics
 run as Warp kernels installed as MuJoCo Warp's per-model passive callback
 (:mod:`robofish_mj.warp.hydro_kernel`). Needs the optional extra:
 ``pip install 'robofish-mj[gpu]'`` (mujoco-warp, warp-lang). Importing this

@@ -1,11 +1,11 @@
-"""Many open-loop swims at once on MuJoCo Warp: the GPU twin of :func:`robofish_mj.batch.simulate`.
+"""Many open-loop swims at once on MuJoCo Warp: the GPU twin of :func:`robofish_mj.openloop.simulate_batch`.
 
 Every fish is one world of one batched ``mujoco_warp`` model, stepped together
 on ``cuda`` when Warp finds a GPU, else on Warp's ``cpu`` device. Inputs,
 validation and outputs are those of ``batch.simulate`` (the reference):
 ``params``/``gaits``/``amplitude_scales`` broadcast to the batch, the controls
 are ``batch.open_loop_controls`` (held over each step, evaluated at its end) and
-each fish comes back as a :class:`robofish_mj.batch.FishRun` with the same
+each fish comes back as a :class:`robofish_mj.openloop.FishRun` with the same
 Trajectory, power and summary. Hydrodynamics: :class:`robofish_mj.warp.hydro_kernel.WarpHydro`,
 installed as the model's passive callback.
 
@@ -19,7 +19,7 @@ parameters of the callback are per world always. All fish share the time step an
 
 Sampling. After ``mujoco_warp.step`` the Data holds what C MuJoCo's does after
 ``mj_step``: poses and velocities of the step's forward pass, qpos/qvel of the
-state after it; a record kernel copies the read-outs of ``swim.FishState`` every
+state after it; a record kernel copies the read-outs of ``plant.FishState`` every
 ``record_every`` steps, so the trajectories follow the same one-step lag
 convention as ``batch`` and ``swim``. On CUDA the ``record_every`` steps between
 samples are captured once as a CUDA graph and replayed.
@@ -39,10 +39,10 @@ import mujoco_warp as mjw
 from mujoco_warp._src import types as mjw_types
 from mujoco_warp._src import warp_util
 
-from .. import batch
+from .. import openloop
 from .. import model as fishmodel
 from ..model import NED_FLIP
-from ..swim import DivergenceError, MAX_QVEL
+from ..plant import MAX_QVEL, DivergenceError
 from ..trajectory import Trajectory
 from .hydro_kernel import WarpHydro
 
@@ -211,7 +211,7 @@ def _record(
     clock: wp.array[int],
     rec: wp.array3d[float],
 ):
-    """One sample of ``swim.FishState``'s read-outs (MuJoCo frames; NED on the host).
+    """One sample of ``plant.FishState``'s read-outs (MuJoCo frames; NED on the host).
 
     Layout: [0:3] cb position, [3:12] head xmat (row-major), [12:15] angular and
     [15:18] linear velocity of the cb site in its own axes (mj_objectVelocity, local),
@@ -385,7 +385,7 @@ def _rest_data(m):
 
 
 def _euler_zyx(R: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) (rad) of rotation matrices (..., 3, 3): ``swim.euler_zyx`` on arrays."""
+    """(roll, pitch, yaw) (rad) of rotation matrices (..., 3, 3): ``model.euler_zyx`` on arrays."""
     return np.stack([np.arctan2(R[..., 2, 1], R[..., 2, 2]), -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0)),
                      np.arctan2(R[..., 1, 0], R[..., 0, 0])], axis=-1)
 
@@ -409,7 +409,7 @@ def _trajectory(rec: np.ndarray, t: np.ndarray, p) -> tuple[Trajectory, np.ndarr
 
 
 def _check(rec: np.ndarray, t: np.ndarray) -> None:
-    """DivergenceError at the first sample whose state is not finite or whose |qvel| > swim.MAX_QVEL."""
+    """DivergenceError at the first sample whose state is not finite or whose |qvel| > plant.MAX_QVEL."""
     bad = ~np.all(np.isfinite(rec[:, :29]), axis=1) | ~np.isfinite(rec[:, 29])
     if bad.any():
         k = int(np.argmax(bad))
@@ -433,7 +433,7 @@ def simulate(
 ) -> list:
     """Swim a batch of fish open loop from rest on MuJoCo Warp (one world per fish).
 
-    Arguments as :func:`robofish_mj.batch.simulate` (``nthread``/``native`` have no
+    Arguments as :func:`robofish_mj.openloop.simulate_batch` (``nthread``/``native`` have no
     meaning here), plus the two below. Fish that cannot share one MuJoCo Warp model
     (:func:`partition`) run as consecutive batches.
 
@@ -442,14 +442,14 @@ def simulate(
         progress: called with the number of steps done now and then.
 
     Returns:
-        nbatch :class:`robofish_mj.batch.FishRun`, in input order; trajectories have
+        nbatch :class:`robofish_mj.openloop.FishRun`, in input order; trajectories have
         ``model="mujoco-warp"`` and ``wall_time_s`` = the batch's stepping time / nbatch.
 
     Raises:
         ValueError: bad sizes, gaits or ranges.
         DivergenceError: a fish blew up (errors="raise").
     """
-    plist, glist, alist, duration = batch.batch_inputs(params, gaits, amplitude_scales, duration, record_every, errors)
+    plist, glist, alist, duration = openloop.batch_inputs(params, gaits, amplitude_scales, duration, record_every, errors)
     device = device or default_device()
     compiled = _compile(plist, device)
     nstep = int(round(duration / plist[0].timestep))
@@ -458,7 +458,7 @@ def simulate(
     for p, g, a in zip(plist, glist, alist):
         key = (p, g, a)
         if key not in seq:
-            seq[key] = (len(seq), batch.open_loop_controls(compiled[p][0], p, g, nstep, amplitude_scale=a))
+            seq[key] = (len(seq), openloop.control_rows(compiled[p][0], p, g, nstep, amplitude_scale=a))
         which.append(seq[key][0])
     controls = np.stack([c for _, c in seq.values()])
     which = np.asarray(which)
@@ -478,18 +478,18 @@ def simulate(
     t = np.arange(rec.shape[0]) * (record_every * plist[0].timestep)
     runs = []
     for i, (p, g, a) in enumerate(zip(plist, glist, alist)):
-        run = batch.FishRun(params=p, gait=g, amplitude_scale=a)
+        run = openloop.FishRun(params=p, gait=g, amplitude_scale=a)
         try:
             _check(rec[:, i], t)
             traj, power = _trajectory(rec[:, i], t, p)
             traj.extra["limiter_active_fraction"] = float(limiter[i])
             traj.wall_time_s = wall / len(plist)
             run.trajectory, run.power = traj, power
-            run.summary = batch._summary(traj, power, p)
+            run.summary = openloop._summary(traj, power, p)
         except DivergenceError as exc:
             if errors == "raise":
                 raise DivergenceError(f"fish {i} (gait {g}, amplitude x{a:g}): {exc}") from None
             run.error = str(exc)
-            run.summary = batch.failed_summary()
+            run.summary = openloop.failed_summary()
         runs.append(run)
     return runs
