@@ -194,26 +194,60 @@ class OpenLoop:
             self.step()
 
 
+class _Record:
+    """The recorded samples of one open-loop swim: NED read-outs, fin thrust and tail power per sample."""
+
+    def __init__(self, model, params: FishParams, nsample: int) -> None:
+        self.params, self.reader, self.k = params, FishState(model), 0
+        ids = self.reader.ids
+        self.acts = list(ids.servos) + list(ids.motors)
+        n = nsample
+        self.t, self.thrust, self.power = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.pos, self.eul, self.tip = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+        self.vel, self.q, self.bal = np.zeros((n, 6)), np.zeros((n, 4)), np.zeros((n, 2))
+
+    def forces(self, k: int, data, hydro_last) -> None:
+        """Sample k's fin thrust (N) and net tail-actuator power (W) from the step's forward pass."""
+        self.thrust[k] = hydro_last[6]
+        self.power[k] = float(np.dot(data.actuator_force[self.acts], data.actuator_velocity[self.acts]))
+
+    def state(self, k: int, data) -> None:
+        """Sample k's time and NED read-outs of ``data``."""
+        rd = self.reader
+        self.t[k] = data.time
+        self.pos[k] = rd.position_ned(data)
+        self.eul[k] = rd.euler_ned(data)
+        self.vel[k] = rd.velocity_body(data)
+        self.q[k] = rd.joint_angles(data)
+        self.tip[k] = rd.tail_tip_ned(data)
+        self.bal[k] = rd.ballast(data)
+        self.k = max(self.k, k + 1)
+
+    def trajectory(self, *, limiter: float, wall_s: float = 0.0) -> Trajectory:
+        """The samples taken so far as a Trajectory (yaw unwrapped); ``extra`` holds ballast, power_W and
+        limiter_active_fraction (``limiter``)."""
+        k = self.k
+        self.eul[:k, 2] = np.unwrap(self.eul[:k, 2])
+        return Trajectory(
+            t=self.t[:k], position_ned=self.pos[:k], euler_ned=self.eul[:k], velocity_body=self.vel[:k],
+            joint_angles=self.q[:k], fin_thrust=self.thrust[:k], tail_tip_ned=self.tip[:k],
+            frequency=self.params.gait.frequency, wall_time_s=wall_s, model="mujoco",
+            extra={"ballast": self.bal[:k], "power_W": self.power[:k], "limiter_active_fraction": limiter},
+            **fishmodel.snout_geometry(self.params),
+        )
+
+
 class _Recorder:
-    """Samples an OpenLoop into arrays every ``every`` steps."""
+    """Samples an OpenLoop into a :class:`_Record` every ``every`` steps (an ``on_step`` function)."""
 
     def __init__(self, run: OpenLoop, every: int, progress):
-        n = run.nstep // every + 1
-        self.every, self.progress, self.k = every, progress, 0
-        self.rec = {k: np.zeros((n,) + shape) for k, shape in (
-            ("t", ()), ("pos", (3,)), ("eul", (3,)), ("vel", (6,)), ("q", (4,)), ("thrust", ()), ("tip", (3,)), ("bal", (2,)))}
+        self.every, self.progress = every, progress
+        self.record = _Record(run.model, run.params, run.nstep // every + 1)
 
     def sample(self, run: OpenLoop) -> None:
-        r, d, rd, k = self.rec, run.data, run.reader, self.k
-        r["t"][k] = d.time
-        r["pos"][k] = rd.position_ned(d)
-        r["eul"][k] = rd.euler_ned(d)
-        r["vel"][k] = rd.velocity_body(d)
-        r["q"][k] = rd.joint_angles(d)
-        r["thrust"][k] = run.hydro.last[6]
-        r["tip"][k] = rd.tail_tip_ned(d)
-        r["bal"][k] = rd.ballast(d)
-        self.k += 1
+        k = run.i // self.every
+        self.record.forces(k, run.data, run.hydro.last)
+        self.record.state(k, run.data)
 
     def __call__(self, run: OpenLoop) -> None:
         if run.i % self.every == 0:
@@ -222,15 +256,7 @@ class _Recorder:
                 self.progress(run.data.time)
 
     def trajectory(self, run: OpenLoop, wall: float) -> Trajectory:
-        r, k = self.rec, self.k
-        r["eul"][:k, 2] = np.unwrap(r["eul"][:k, 2])
-        return Trajectory(
-            t=r["t"][:k], position_ned=r["pos"][:k], euler_ned=r["eul"][:k], velocity_body=r["vel"][:k],
-            joint_angles=r["q"][:k], fin_thrust=r["thrust"][:k], tail_tip_ned=r["tip"][:k],
-            frequency=run.params.gait.frequency, wall_time_s=wall, model="mujoco",
-            extra={"ballast": r["bal"][:k], "limiter_active_fraction": run.hydro.limiter_active_fraction()},
-            **fishmodel.snout_geometry(run.params),
-        )
+        return self.record.trajectory(limiter=run.hydro.limiter_active_fraction(), wall_s=wall)
 
 
 def simulate(
@@ -538,17 +564,10 @@ class _Samples:
     def __init__(self, m, p, h, nstep: int, every: int, init: np.ndarray) -> None:
         import mujoco
 
-        self.m, self.p, self.h, self.every = m, p, h, every
+        self.m, self.h, self.every = m, h, every
         self.d = mujoco.MjData(m)
-        self.reader = FishState(m)
-        ids = self.reader.ids
-        self.acts = list(ids.servos) + list(ids.motors)
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        n = nstep // every + 1
-        self.t = np.zeros(n)
-        self.pos, self.eul, self.tip = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-        self.vel, self.q = np.zeros((n, 6)), np.zeros((n, 4))
-        self.thrust, self.power, self.bal = np.zeros(n), np.zeros(n), np.zeros((n, 2))
+        self.record = _Record(m, p, nstep // every + 1)
         # sample 0: the state at rest after the first mj_forward (keyframe controls: 0)
         self._sample(0, init, np.zeros(m.nu), None)
 
@@ -559,22 +578,15 @@ class _Samples:
         # step reproduces that without recomputing derived quantities.
         import mujoco
 
-        m, d, h, rd = self.m, self.d, self.h, self.reader
+        m, d, h = self.m, self.d, self.h
         mujoco.mj_setState(m, d, before, self.spec)
         d.ctrl[:] = u
         mujoco.mj_forward(m, d)
         h.check()
-        self.thrust[k] = h.last[6]
-        self.power[k] = float(np.dot(d.actuator_force[self.acts], d.actuator_velocity[self.acts]))
+        self.record.forces(k, d, h.last)
         if after is not None:
             mujoco.mj_setState(m, d, after, self.spec)
-        self.t[k] = d.time
-        self.pos[k] = rd.position_ned(d)
-        self.eul[k] = rd.euler_ned(d)
-        self.vel[k] = rd.velocity_body(d)
-        self.q[k] = rd.joint_angles(d)
-        self.tip[k] = rd.tail_tip_ned(d)
-        self.bal[k] = rd.ballast(d)
+        self.record.state(k, d)
 
     def add(self, states: np.ndarray, ctrl: np.ndarray, first: int, prev: np.ndarray) -> None:
         """Samples of the steps first+1 .. first+n (states and their controls, (n, nstate) and (n, nu));
@@ -585,14 +597,8 @@ class _Samples:
             self._sample(s // e, prev if j == 1 else states[j - 2], ctrl[j - 1], states[j - 1])
 
     def trajectory(self, *, limiter: float) -> tuple[Trajectory, np.ndarray]:
-        self.eul[:, 2] = np.unwrap(self.eul[:, 2])
-        traj = Trajectory(
-            t=self.t, position_ned=self.pos, euler_ned=self.eul, velocity_body=self.vel, joint_angles=self.q,
-            fin_thrust=self.thrust, tail_tip_ned=self.tip, frequency=self.p.gait.frequency, model="mujoco",
-            extra={"ballast": self.bal, "power_W": self.power, "limiter_active_fraction": limiter},
-            **fishmodel.snout_geometry(self.p),
-        )
-        return traj, self.power
+        traj = self.record.trajectory(limiter=limiter)
+        return traj, traj.extra["power_W"]
 
 
 def failed_summary() -> dict:

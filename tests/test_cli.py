@@ -60,7 +60,7 @@ def test_value_errors_from_the_library_become_one_line(capsys, monkeypatch):
     def boom(*a, **k):
         raise ValueError("fin.span must be in (0, 0.5] m, got -1")
 
-    monkeypatch.setattr(swim, "simulate", boom)
+    monkeypatch.setattr(openloop, "simulate", boom)
     assert cli.main(["swim", "--duration", "1"]) == 2
     err = capsys.readouterr().err
     assert err.strip() == "robofish swim: error: fin.span must be in (0, 0.5] m, got -1"
