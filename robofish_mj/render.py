@@ -16,8 +16,13 @@ Look: the fish is drawn with its carp skin (``robofish_mj.skin``, geom group 2);
 ``show_hydro=True`` also draws the hull ellipsoids, fin plate and ballasts the
 physics uses (group 3, hidden by default) inside a see-through skin.
 
-Cost: 640x480 on llvmpipe (EGL, 2 CPU cores) is a few ms a frame with the
-scene.xml defaults (no shadows, no MSAA); run ``benchmarks/frame_time.py``.
+Cost: on llvmpipe (software OpenGL on the CPU) a frame's time is almost all
+per-pixel work, so with fog on, the water behind the fish is not MuJoCo's skybox
+(a cube-map texture drawn over the whole frame first, then fogged or hazed to the
+fog colour anyway) but a fog-coloured backdrop drawn only above the floor, and
+floor textures are sampled from the nearest mip level without blending (both
+invisible at 640x480, see :class:`FrameRenderer`); no shadows or MSAA
+(scene.xml). ``benchmarks/frame_time.py`` measures it.
 """
 
 from __future__ import annotations
@@ -142,6 +147,11 @@ TRAIL_RGBA = (0.2, 1.0, 0.6, 1.0)
 LINE_WIDTH = 3.0
 MAX_SEGMENTS = 150
 SEE_THROUGH_ALPHA = 0.3  # opacity of the skin when the physics geometry is shown
+# The backdrop that stands in for the skybox when fog is on: a camera-facing rectangle at this
+# multiple of the fog's end (eye depth; fog paints everything there the pure fog colour, so the
+# frame is the same to the bit), its bottom edge where it meets the floor plane, drawn first so
+# the floor behind it is not shaded.
+BACKDROP_DEPTH_OF_FOGEND = 1.05
 
 
 class RenderError(RuntimeError):
@@ -231,6 +241,19 @@ def _decimate(pts: np.ndarray, max_segments: int) -> np.ndarray:
     return pts[idx]
 
 
+def _swap_geoms(a, b) -> None:
+    """Exchange two mujoco.MjvGeom of a scene, field by field."""
+    for f in _GEOM_FIELDS:
+        va, vb = getattr(a, f), getattr(b, f)
+        if isinstance(va, np.ndarray):
+            va, vb = va.copy(), vb.copy()
+        setattr(a, f, vb)
+        setattr(b, f, va)
+
+
+_GEOM_FIELDS = tuple(f for f in dir(mujoco.MjvGeom) if not f.startswith("_"))
+
+
 class FrameRenderer:
     """Offscreen frames of a robofish model with an underwater look and overlays.
 
@@ -241,7 +264,9 @@ class FrameRenderer:
             (``vis.global_.offwidth/offheight``) is enlarged if needed.
         camera: a camera name of the model ("tracking", "overview", "top", "chase"), an id,
             or -1 for MuJoCo's free camera.
-        fog: MuJoCo fog (``<map fogstart/fogend>``, ``<rgba fog>`` of scene.xml).
+        fog: MuJoCo fog (``<map fogstart/fogend>``, ``<rgba fog>`` of scene.xml). With fog the
+            skybox is replaced by a fog-coloured backdrop (``backdrop`` attribute; what the
+            skybox showed through the fog, at a fraction of its cost on llvmpipe).
         show_hydro: also draw the physics geometry (hull ellipsoids, fin plate, ballasts;
             ``robofish_mj.skin.HYDRO_GROUP``) with the skin made see-through.
 
@@ -278,6 +303,14 @@ class FrameRenderer:
         flags[mujoco.mjtRndFlag.mjRND_FOG] = bool(fog)
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        # With fog, the skybox is seen only through it (the fog colour), yet costs a full-frame cube-map
+        # pass on llvmpipe: a fog-coloured backdrop above the floor replaces it (see _add_backdrop).
+        vmap = model.vis.map
+        self.backdrop = bool(fog) and vmap.fogstart < vmap.fogend and BACKDROP_DEPTH_OF_FOGEND * vmap.fogend < 0.95 * vmap.zfar
+        if self.backdrop:
+            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
+        self._floor_z = self._floor_height(model)
+        self._nearest_mip_floor_textures()
         self.show_hydro = bool(show_hydro)
         self._option = mujoco.MjvOption()
         self._option.geomgroup[HYDRO_GROUP] = self.show_hydro
@@ -296,6 +329,91 @@ class FrameRenderer:
         if isinstance(camera, (int, np.integer)) and not isinstance(camera, bool) and -1 <= camera < model.ncam:
             return int(camera)
         raise ValueError(f"camera must be a name ({', '.join(map(str, names))}) or an id in [-1, {model.ncam - 1}], got {camera!r}")
+
+    @staticmethod
+    def _floor_height(model) -> float | None:
+        """World z (m) of the highest upward-facing plane geom (the floor), None if there is none.
+
+        Planes are static (world body), so model.geom_pos/quat are their world pose.
+        """
+        z = None
+        for i in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
+            if model.geom_bodyid[i] != 0:
+                continue
+            mat = np.zeros(9)
+            mujoco.mju_quat2Mat(mat, model.geom_quat[i])
+            if mat[8] > 0.99:  # local z (the plane's normal) points up
+                z = float(model.geom_pos[i, 2]) if z is None else max(z, float(model.geom_pos[i, 2]))
+        return z
+
+    def _nearest_mip_floor_textures(self) -> None:
+        """Sample the planes' textures from the nearest mip level, no blending between levels.
+
+        MuJoCo makes every texture trilinear (GL_LINEAR_MIPMAP_LINEAR); on llvmpipe that is most
+        of the floor's cost, and the sand seen at a distance through fog looks the same with
+        GL_NEAREST_MIPMAP_NEAREST (mean pixel difference 0.14 of 255 at 640x480). The skin keeps
+        its trilinear filter. A GL error leaves MuJoCo's filter in place (only slower).
+        """
+        m = self.model
+        planes = np.flatnonzero(m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+        mats = {int(m.geom_matid[i]) for i in planes if m.geom_matid[i] >= 0}
+        tex = {int(t) for j in mats for t in m.mat_texid[j] if t >= 0 and m.tex_type[t] == mujoco.mjtTexture.mjTEXTURE_2D}
+        if not tex:
+            return
+        try:
+            from OpenGL import GL
+
+            con = self._renderer._mjr_context
+            if self._renderer._gl_context is not None:
+                self._renderer._gl_context.make_current()
+            for t in sorted(tex):
+                GL.glBindTexture(GL.GL_TEXTURE_2D, int(con.texture[t]))
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_NEAREST_MIPMAP_NEAREST)
+            GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+        except Exception:  # noqa: BLE001 - an optimisation only: any GL/PyOpenGL failure keeps MuJoCo's filter
+            pass
+
+    def _add_backdrop(self) -> None:
+        """A fog-coloured rectangle facing the camera where the floor is not (the sky's part of the frame).
+
+        It stands at eye depth BACKDROP_DEPTH_OF_FOGEND of the fog's end, so fog paints it the fog
+        colour, as it did the skybox and the floor beyond it. Its bottom edge is where it meets the
+        floor plane, so it is not drawn over the nearer floor (llvmpipe shades hidden pixels too), and
+        it goes first in the scene, so the farther floor fails the depth test before it is shaded. A
+        camera looking straight down at the floor gets none.
+        """
+        scn = self._renderer.scene
+        if scn.ngeom >= scn.maxgeom:
+            return
+        cam = scn.camera[0]
+        pos = np.asarray(cam.pos, float)
+        fwd = np.asarray(cam.forward, float)
+        up = np.asarray(cam.up, float)
+        depth_m = BACKDROP_DEPTH_OF_FOGEND * self.model.vis.map.fogend * self.model.stat.extent
+        right = np.cross(fwd, up)
+        norm = np.linalg.norm(right)
+        if not norm > 1e-9:
+            return  # no camera frame yet (data without mj_forward): nothing sensible to draw
+        right /= norm
+        y = np.cross(-fwd, right)  # rectangle's up axis; (right, y, -fwd) is right-handed
+        half_m = 2.0 * depth_m  # beyond any view frustum of fovy < 120 deg
+        lo, hi = -half_m, half_m
+        if self._floor_z is not None and pos[2] > self._floor_z:
+            if y[2] <= 1e-6:
+                return  # looking straight down (or up-side down): the floor fills the view
+            lo = max(lo, (self._floor_z - (pos[2] + depth_m * fwd[2])) / y[2])
+            if lo >= hi:
+                return
+        centre = pos + depth_m * fwd + 0.5 * (lo + hi) * y
+        g = scn.geoms[scn.ngeom]
+        mat = np.column_stack([right, y, -fwd])
+        rgba = np.array([*self.model.vis.rgba.fog[:3], 1.0], dtype=np.float32)
+        size = np.array([half_m, 0.5 * (hi - lo), half_m])  # grid spacing (3rd) = half-size: 2 x 2 quads
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_PLANE, size, centre, mat.ravel(), rgba)
+        g.category = mujoco.mjtCatBit.mjCAT_DECOR
+        g.specular = 0.0
+        scn.ngeom += 1
+        _swap_geoms(scn.geoms[0], g)
 
     @property
     def scene(self):
@@ -330,6 +448,8 @@ class FrameRenderer:
             raise RuntimeError("FrameRenderer is closed")
         r = self._renderer
         r.update_scene(data, camera=self.camera, scene_option=self._option)
+        if self.backdrop:
+            self._add_backdrop()
         if len(self._skin_geoms):
             self._see_through_skin()
         if path_ned is not None:
@@ -463,7 +583,7 @@ def render_swim(
 ) -> dict:
     """Swim open loop from rest with the hydrodynamics installed and write an mp4.
 
-    One run of ``robofish_mj.swim.simulate``: the video writer drives its
+    One run of ``robofish_mj.openloop.simulate``: the video writer drives its
     stepping (``driver``), taking a frame every 1/fps s of simulated time, and
     the trajectory is recorded on the way. An ``out_path`` ending in .png
     writes the last frame only.
@@ -482,9 +602,9 @@ def render_swim(
     Raises:
         ValueError, PermissionError: bad options or output path (before simulating).
         GLUnavailableError, FFmpegNotFoundError: missing libraries or programs.
-        robofish_mj.swim.DivergenceError: the simulation blew up.
+        robofish_mj.openloop.DivergenceError: the simulation blew up.
     """
-    from .swim import GAITS, simulate
+    from .openloop import GAITS, simulate
 
     p = params or DEFAULT
     if gait not in GAITS:

@@ -4,9 +4,13 @@
   (depth 0 = reference depth). robofish_mj.model.load() adds the carp skin (robofish_mj/skin.py)
   and fills the sand texture with generated ripples.
   Rendering (robofish_mj.render): fog is a scene flag MuJoCo leaves off, so FrameRenderer turns it
-  on; fog distances are in units of statistic/extent (1 m). Costs on CPU llvmpipe, 640x480: no
-  shadows or MSAA (quality below); the floor's render grid is 1 m (size[2]; 0.1 m cost ~2x a frame);
-  the skybox is ~1/3 of a frame (run benchmarks/frame_time.py).
+  on; fog distances are in units of statistic/extent (1 m). Costs on CPU llvmpipe, 640x480 (run
+  benchmarks/frame_time.py): no shadows or MSAA (quality below). With fog on, FrameRenderer does not
+  draw the skybox (a full-frame cube-map pass, ~1/3 of a frame, seen only through the fog) but a
+  fog-coloured backdrop above the floor, and samples the sand from the nearest mip level; the frame is
+  the same. The floor reaches 60 m each way so that, beyond the fog's end, it meets the backdrop
+  wherever P1 and P2 take the camera (P1 ends 23 m out); its render grid is 2 m (size[2]; the grid
+  does not change the frame's time, 0.1 m cost ~2x).
 -->
 <mujoco model="robofish scene">
   <include file="robofish.xml"/>
