@@ -77,6 +77,14 @@ _P_FIXED = np.diag([0.0, 1.0])
 _NU_PLANAR = (0, 1, 5)  # u, v, r in the 10-vector [nu (6), theta_dot (4)]
 
 
+def _cross(a, b) -> np.ndarray:
+    """a x b over the last axis (broadcast), the same products and differences as np.cross (so the same
+    numbers, bit for bit) without its axis bookkeeping, which took a quarter of link_added_mass's time."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack(np.broadcast_arrays(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
 class AnalyticFish:
     """The paper's fish model as an ODE y' = f(t, y) for one gait pattern at a time.
 
@@ -372,7 +380,7 @@ class AnalyticFish:
         rel[1:, :2] = links["rel"]
         rel_bias = np.zeros((5, 3))
         rel_bias[1:, :2] = links["rel_bias"]
-        bp = np.cross(om, rel + Jp @ qd) + rel_bias  # omega x r' + omega x V + r''|theta'^2
+        bp = _cross(om, rel + Jp @ qd) + rel_bias  # omega x r' + omega x V + r''|theta'^2
         phid = np.concatenate([[0.0], links["phid"]])
         br = np.stack([-om[1] * phid, om[0] * phid, np.zeros(5)], axis=1)  # omega x (0, 0, -phi')
         # to link axes: R^T = Rz(phi) in the body plane
@@ -387,8 +395,8 @@ class AnalyticFish:
         A = np.einsum("ka,kai,kaj->ij", m, Bp, Bp) + np.einsum("ka,kai,kaj->ij", ia, Br, Br)
         P, L = m * v, ia * w
         kir = self._am_kirchhoff
-        F = -m * (ab - np.cross(w, v)) - kir * np.cross(w, P)
-        T = -ia * alb - kir * (np.cross(v, P) + np.cross(w, L))
+        F = -m * (ab - _cross(w, v)) - kir * _cross(w, P)
+        T = -ia * alb - kir * (_cross(v, P) + _cross(w, L))
         f = np.einsum("kai,ka->i", Bp, F) + np.einsum("kai,ka->i", Br, T)
         return A, f
 
