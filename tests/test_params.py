@@ -64,3 +64,24 @@ def test_inconsistent_mass_layout_is_rejected():
 
     with pytest.raises(ValueError, match="ballast"):
         model.derive(DEFAULT.replace(masses__ballast_mass_x=0.02, masses__ballast_mass_y=0.02))
+
+
+@pytest.mark.slow
+def test_default_timestep_agrees_with_a_quarter_millisecond():
+    """The default step against dt = 0.25 ms, same integrator: open-loop forward speed (6 s from rest)
+    and P2's closed-loop 3-D RMSE (first 10 s) within 2 %, the criterion the default is held to
+    (docs/decisions.md, "Time step and integrator"). Measured at 1 ms: speed +0.05 %, RMSE +1.2 %;
+    2.5 ms gives +3.0 % on P2 whole (benchmarks/default_timestep.py)."""
+    from robofish_mj import experiments, openloop
+
+    fine = DEFAULT.replace(timestep=0.00025)
+
+    def speed(p):
+        run = openloop.simulate_batch(p, duration=6.0, nthread=1, record_every=max(1, round(0.005 / p.timestep)))
+        return run[0].summary["surge_speed_mps"]
+
+    def p2_rmse(p):  # recorded every 10 ms at either step (record_every counts steps)
+        return experiments.run_track("p2", duration=10.0, params=p, record_every=round(0.01 / p.timestep)).rmse_3d_m
+
+    assert speed(DEFAULT) == pytest.approx(speed(fine), rel=0.02)
+    assert p2_rmse(DEFAULT) == pytest.approx(p2_rmse(fine), rel=0.02)
