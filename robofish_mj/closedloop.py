@@ -1,10 +1,12 @@
 """The closed loop on the MuJoCo model: Autopilot (robofish_mj.control) driving the carp.
 
-:class:`ClosedLoop` owns an :class:`~robofish_mj.control.Autopilot` and turns
-its :class:`~robofish_mj.control.Command` into MuJoCo controls once per
-physics step (``step_control``); it does not step the physics itself, so a
-dm-control task can call it from ``before_step``. The hydrodynamics callback
-(``robofish_mj.hydro.installed``) is the caller's job, as in ``openloop.simulate``.
+:class:`ClosedLoop` owns an :class:`~robofish_mj.control.Autopilot` and a
+:class:`~robofish_mj.plant.Plant`, and turns the autopilot's
+:class:`~robofish_mj.control.Command` into MuJoCo controls once per physics step
+(``step_control``, which a dm-control task may call from ``before_step`` on its own
+data). :meth:`ClosedLoop.run` steps the plant with the hydrodynamics installed: per step
+in Python, or whole stretches of autopilot samples in the compiled loop
+(``robofish_mj.native.loop_kernel``), with the same result to round-off.
 
 The runs on it (step tests, stairs, path tracking; the paper's Tables 1-3) are in
 :mod:`robofish_mj.experiments`.
@@ -44,9 +46,9 @@ class ClosedLoop:
         pattern: tail gait the speed and yaw channels modulate (default "forward").
 
     Attributes:
-        model, data: the MjModel / MjData it built (a task may pass its own data to step_control).
+        plant: the :class:`~robofish_mj.plant.Plant` it steps; ``model``, ``data`` and ``state``
+            (its FishState read-outs) are the plant's (a task may pass its own data to step_control).
         autopilot: the :class:`Autopilot`; call ``follow`` / ``hold`` on it (or use the helpers).
-        state: :class:`FishState` reader.
     """
 
     def __init__(self, params: FishParams | None = None, *, config: AutopilotConfig | None = None,
