@@ -9,7 +9,10 @@ median and best wall-clock ms per frame (update_scene + overlays + render +
 readPixels) and the CPU ms per frame of the whole process (llvmpipe's threads
 included). Best-of-repeats is the number to compare with the target
 (<= 12 ms/frame on a 2-core CPU with EGL/llvmpipe, the carp skin drawn): it is
-the least disturbed by other processes. Also prints what the optional scene
+the least disturbed by other processes. Also prints, on the same renderer and
+in the same run, what MuJoCo's own drawing would cost (the skybox instead of
+FrameRenderer's fog-coloured backdrop, trilinear sand instead of GL_NEAREST
+minification: the frame before these were changed), what the optional scene
 features cost, the skinless model (hull ellipsoids) and ``show_hydro``.
 """
 
@@ -27,7 +30,7 @@ import mujoco
 import numpy as np
 
 from robofish_mj import model as fishmodel
-from robofish_mj.swim import tail_controls
+from robofish_mj.openloop import tail_controls
 from robofish_mj.params import DEFAULT
 
 TARGET_MS = 12.0
@@ -51,7 +54,56 @@ def _states(nframe: int, *, skin: bool = True):
     return m, d, qs
 
 
-def time_frames(fr, m, d, qs, *, repeats: int, overlay: bool, flags: dict | None = None):
+def _floor_min_filter(fr, gl_filter) -> None:
+    """Set the GL minification filter of the floor planes' textures (as FrameRenderer does)."""
+    from OpenGL import GL
+
+    m = fr.model
+    con = fr._renderer._mjr_context
+    fr._renderer._gl_context.make_current()
+    for i in np.flatnonzero(m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
+        for t in m.mat_texid[m.geom_matid[i]] if m.geom_matid[i] >= 0 else ():
+            if t >= 0 and m.tex_type[t] == mujoco.mjtTexture.mjTEXTURE_2D:
+                GL.glBindTexture(GL.GL_TEXTURE_2D, int(con.texture[t]))
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, gl_filter)
+    GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+
+
+def _mujoco_drawing(skybox: bool, trilinear: bool):
+    """(setup, undo) that make a FrameRenderer draw as MuJoCo would: its skybox and/or trilinear sand."""
+    from OpenGL import GL
+
+    def setup(fr):
+        if skybox:
+            fr.backdrop = False
+            fr.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1
+        if trilinear:
+            _floor_min_filter(fr, GL.GL_LINEAR_MIPMAP_LINEAR)
+
+    def undo(fr):
+        if skybox:
+            fr.backdrop = True
+            fr.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        if trilinear:
+            _floor_min_filter(fr, GL.GL_NEAREST)
+
+    return setup, undo
+
+
+def _hide_geoms(groups):
+    """(setup, undo) that hide the model geoms of these groups (the floor is group 0, the skin 2)."""
+    def setup(fr):
+        for g in groups:
+            fr._option.geomgroup[g] = 0
+
+    def undo(fr):
+        for g in groups:
+            fr._option.geomgroup[g] = 1
+
+    return setup, undo
+
+
+def time_frames(fr, m, d, qs, *, repeats: int, overlay: bool, flags: dict | None = None, change=None):
     th = np.linspace(0, 2 * np.pi, 400)
     path = np.column_stack([2 * np.sin(th), 2 - 2 * np.cos(th), np.zeros_like(th)])
     trail = np.column_stack([np.linspace(-1, 0, 300), np.zeros(300), np.zeros(300)])
@@ -60,6 +112,8 @@ def time_frames(fr, m, d, qs, *, repeats: int, overlay: bool, flags: dict | None
     for k, v in (flags or {}).items():
         saved[k] = int(fr.scene.flags[k])
         fr.scene.flags[k] = v
+    if change is not None:
+        change[0](fr)
     fr.render(d)  # warm up
     for _ in range(repeats):
         w0, c0 = time.perf_counter(), time.process_time()
@@ -74,6 +128,8 @@ def time_frames(fr, m, d, qs, *, repeats: int, overlay: bool, flags: dict | None
                 fr.render(d)
         walls.append((time.perf_counter() - w0) / len(qs) * 1e3)
         cpus.append((time.process_time() - c0) / len(qs) * 1e3)
+    if change is not None:
+        change[1](fr)
     for k, v in saved.items():
         fr.scene.flags[k] = v
     return statistics.median(walls), min(walls), statistics.median(cpus)
@@ -94,7 +150,7 @@ def main(argv=None) -> int:
         print(f"load average (1 min) before: {load:.2f}")
     except OSError:
         pass
-    print(f"{'case':38s} {'median ms':>9s} {'best ms':>8s} {'cpu ms':>7s}")
+    print(f"{'case':48s} {'median ms':>9s} {'best ms':>8s} {'cpu ms':>7s}")
     best_default = cpu_default = None
     F = mujoco.mjtRndFlag
     for cam in render.CAMERAS:
@@ -102,24 +158,34 @@ def main(argv=None) -> int:
             for overlay in (False, True):
                 med, best, cpu = time_frames(fr, m, d, qs, repeats=args.repeats, overlay=overlay)
                 label = f"{cam}{' + path/trail' if overlay else ''}"
-                print(f"{label:38s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
+                print(f"{label:48s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
                 if cam == "tracking" and not overlay:
                     best_default, cpu_default = best, cpu
             if cam == "tracking":
-                for name, flags in (
-                    ("  (tracking, fog off)", {F.mjRND_FOG: 0}),
-                    ("  (tracking, haze off)", {F.mjRND_HAZE: 0}),
-                    ("  (tracking, skybox off)", {F.mjRND_SKYBOX: 0}),
-                    ("  (tracking, reflection on)", {F.mjRND_REFLECTION: 1}),
-                    ("  (tracking, post-processing off)", {F.mjRND_POST_PROCESSING: 0}),
+                # the frame as MuJoCo draws it (before), alternated with the default, same renderer
+                before = _mujoco_drawing(skybox=True, trilinear=True)
+                rows = {"  (tracking, default, again)": None, "  (tracking, MuJoCo's skybox + trilinear sand)": before}
+                for _ in range(2):
+                    for name, change in rows.items():
+                        med, best, cpu = time_frames(fr, m, d, qs, repeats=max(3, args.repeats // 2), overlay=False,
+                                                     change=change)
+                        print(f"{name:48s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
+                for name, flags, change in (
+                    ("  (tracking, skybox, not the backdrop)", None, _mujoco_drawing(skybox=True, trilinear=False)),
+                    ("  (tracking, trilinear sand)", None, _mujoco_drawing(skybox=False, trilinear=True)),
+                    ("  (tracking, skin hidden)", None, _hide_geoms([2])),
+                    ("  (tracking, floor hidden)", None, _hide_geoms([0])),
+                    ("  (tracking, fish and floor hidden)", None, _hide_geoms([0, 2])),
+                    ("  (tracking, reflection on)", {F.mjRND_REFLECTION: 1}, None),
                 ):
-                    med, best, cpu = time_frames(fr, m, d, qs, repeats=max(3, args.repeats // 2), overlay=False, flags=flags)
-                    print(f"{name:38s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
+                    med, best, cpu = time_frames(fr, m, d, qs, repeats=max(3, args.repeats // 2), overlay=False,
+                                                 flags=flags, change=change)
+                    print(f"{name:48s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
     for label, skin, show in (("tracking, no skin (ellipsoids)", False, False), ("tracking, show_hydro", True, True)):
         m2, d2, qs2 = _states(args.frames, skin=skin)
         with render.FrameRenderer(m2, width=args.width, height=args.height, camera="tracking", show_hydro=show) as fr:
             med, best, cpu = time_frames(fr, m2, d2, qs2, repeats=args.repeats, overlay=False)
-        print(f"{label:38s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
+        print(f"{label:48s} {med:9.2f} {best:8.2f} {cpu:7.2f}", flush=True)
     ncpu = os.cpu_count() or 1
     print(f"tracking CPU ms/frame / {ncpu} cores = {cpu_default / ncpu:.2f} ms: the wall time on an idle machine "
           "if llvmpipe's threads split the work evenly (a lower bound)")

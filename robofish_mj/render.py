@@ -20,8 +20,8 @@ Cost: on llvmpipe (software OpenGL on the CPU) a frame's time is almost all
 per-pixel work, so with fog on, the water behind the fish is not MuJoCo's skybox
 (a cube-map texture drawn over the whole frame first, then fogged or hazed to the
 fog colour anyway) but a fog-coloured backdrop drawn only above the floor, and
-floor textures are sampled from the nearest mip level without blending (both
-invisible at 640x480, see :class:`FrameRenderer`); no shadows or MSAA
+floor textures are minified without mipmaps (the sand is minified only where the
+fog hides it); both are invisible at 640x480 (see :class:`FrameRenderer`); no shadows or MSAA
 (scene.xml). ``benchmarks/frame_time.py`` measures it.
 """
 
@@ -310,7 +310,7 @@ class FrameRenderer:
         if self.backdrop:
             flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
         self._floor_z = self._floor_height(model)
-        self._nearest_mip_floor_textures()
+        self._nearest_floor_textures()
         self.show_hydro = bool(show_hydro)
         self._option = mujoco.MjvOption()
         self._option.geomgroup[HYDRO_GROUP] = self.show_hydro
@@ -346,12 +346,13 @@ class FrameRenderer:
                 z = float(model.geom_pos[i, 2]) if z is None else max(z, float(model.geom_pos[i, 2]))
         return z
 
-    def _nearest_mip_floor_textures(self) -> None:
-        """Sample the planes' textures from the nearest mip level, no blending between levels.
+    def _nearest_floor_textures(self) -> None:
+        """Minify the planes' textures with GL_NEAREST (magnification stays bilinear).
 
         MuJoCo makes every texture trilinear (GL_LINEAR_MIPMAP_LINEAR); on llvmpipe that is most
-        of the floor's cost, and the sand seen at a distance through fog looks the same with
-        GL_NEAREST_MIPMAP_NEAREST (mean pixel difference 0.14 of 255 at 640x480). The skin keeps
+        of the floor's cost. The sand is minified only far off, where the fog hides it: with
+        GL_NEAREST the six cameras' frames differ from trilinear by 0.15-0.23 of 255 on average
+        (at most 7) at 640x480 (GL_NEAREST_MIPMAP_NEAREST: 0.13-0.18, and slower). The skin keeps
         its trilinear filter. A GL error leaves MuJoCo's filter in place (only slower).
         """
         m = self.model
@@ -368,7 +369,7 @@ class FrameRenderer:
                 self._renderer._gl_context.make_current()
             for t in sorted(tex):
                 GL.glBindTexture(GL.GL_TEXTURE_2D, int(con.texture[t]))
-                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_NEAREST_MIPMAP_NEAREST)
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_NEAREST)
             GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
         except Exception:  # noqa: BLE001 - an optimisation only: any GL/PyOpenGL failure keeps MuJoCo's filter
             pass

@@ -7,8 +7,8 @@
   on; fog distances are in units of statistic/extent (1 m). Costs on CPU llvmpipe, 640x480 (run
   benchmarks/frame_time.py): no shadows or MSAA (quality below). With fog on, FrameRenderer does not
   draw the skybox (a full-frame cube-map pass, ~1/3 of a frame, seen only through the fog) but a
-  fog-coloured backdrop above the floor, and samples the sand from the nearest mip level; the frame is
-  the same. The floor reaches 60 m each way so that, beyond the fog's end, it meets the backdrop
+  fog-coloured backdrop above the floor, and minifies the sand without mipmaps; the frame is
+  the same within 7/255. The floor reaches 60 m each way so that, beyond the fog's end, it meets the backdrop
   wherever P1 and P2 take the camera (P1 ends 23 m out); its render grid is 2 m (size[2]; the grid
   does not change the frame's time, 0.1 m cost ~2x).
 -->
