@@ -345,10 +345,10 @@ class FishParams:
     servo: Servo = field(default_factory=Servo)
     ballast: Ballast = field(default_factory=Ballast)
     gait: Gait = field(default_factory=Gait)
-    # Simulation time step (s). Assumed: at 1 ms all four integrators give the same forward speed
-    # (0.181-0.183 m/s). Limits (measured): implicit/implicitfast <= 1.5 ms (2 ms diverged with the
-    # fixed inflow and no ramp-in; 5 ms is 20 % off, 10 ms diverges); Euler and RK4 <= 1 ms (at 2 ms
-    # Euler diverges and RK4 swims backwards).
+    # Simulation time step (s). Measured (docs/decisions.md, "Time step and integrator"): at 1 ms the
+    # open-loop speed and P2's closed-loop RMSE are within 2 % of 0.25 ms (+0.05 %, +1.4 %); on P2,
+    # 2 ms is at the edge (+2.0 %) and 2.5 ms is off (+3.0 %), though the open-loop swim stays within
+    # 0.4 % up to 5 ms. MAX_TIMESTEP holds the stability limits.
     timestep: float = 0.001
     # MuJoCo integrator: "implicitfast" (default), "implicit", "Euler" or "RK4".
     integrator: str = "implicitfast"
