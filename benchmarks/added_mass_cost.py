@@ -91,9 +91,9 @@ def _compiled_loops():
     from robofish_mj.native.hydro_kernel import add_lower_csr, added_mass_core, added_mass_kernel
 
     @numba.njit
-    def kernel(n, m, d, iprm, fprm, fns):
+    def kernel(n, m, d, prm, fns):
         for _ in range(n):
-            added_mass_kernel(m, d, iprm, fprm, fns)
+            added_mass_kernel(m, d, prm, fns)
 
     @numba.njit
     def jac(n, fn, m, d, jacs, point, b):  # mj_jac or mj_jacDot, by address
@@ -118,14 +118,13 @@ def _compiled_loops():
     return kernel, jac, core, csr, factor
 
 
-def _table_views(m):
-    """The native table's integer and float parameter arrays of model m (installed)."""
+def _table_record(m):
+    """The native table's (1,) MODEL record of model m (installed)."""
     for i in range(int(hydro_kernel._HEAD[0])):
         row = hydro_kernel._TABLE[i]
         if row[0] == m._address:
-            iprm = np.ctypeslib.as_array((ctypes.c_int64 * hydro_kernel.NI).from_address(int(row[1])))
-            fprm = np.ctypeslib.as_array((ctypes.c_double * hydro_kernel.NF).from_address(int(row[2])))
-            return iprm, fprm
+            buf = (ctypes.c_char * hydro_kernel.MODEL.itemsize).from_address(int(row[1]))
+            return np.frombuffer(buf, dtype=hydro_kernel.MODEL)
     raise RuntimeError("model not in the native table: install hydro with native=True first")
 
 
@@ -149,12 +148,12 @@ def profile(*, n: int = 20000) -> dict:
         states, _ = rollout.rollout(m, d, state, ctrl)  # swim 3 s; time the calls at that state
         mujoco.mj_setState(m, d, states[0, -1], mujoco.mjtState.mjSTATE_FULLPHYSICS)
         mujoco.mj_forward(m, d)
-        iprm, fprm = _table_views(m)
+        prm = _table_record(m)
         fns = hydro_kernel._HEAD[2:].copy()
         f_jac, f_jacdot, f_factor = (int(fns[hydro_kernel._LIB_FUNCTIONS.index(k)]) for k in ("mj_jac", "mj_jacDot", "mj_factorM"))
         ma, da = m._address, d._address
         M0 = d.M.copy()
-        kernel = _cpu_us(lambda k: loop_kernel(k, ma, da, iprm, fprm, fns), n)  # adds to M each call
+        kernel = _cpu_us(lambda k: loop_kernel(k, ma, da, prm, fns), n)  # adds to M each call
         d.M[:] = M0
         mujoco.mj_factorM(m, d)
         jacs = np.zeros((4, 3, m.nv))
@@ -172,7 +171,7 @@ def profile(*, n: int = 20000) -> dict:
         csr = _cpu_us(lambda k: loop_csr(k, Mc, A, hy.m_rowadr, hy.m_rownnz, hy.m_colind), n)
         fac = _cpu_us(lambda k: loop_factor(k, f_factor, ma, da), n)
         M0 = d.M.copy()  # the kernel once more after the parts (the machine drifts): the faster of the two
-        kernel = min(kernel, _cpu_us(lambda k: loop_kernel(k, ma, da, iprm, fprm, fns), n))
+        kernel = min(kernel, _cpu_us(lambda k: loop_kernel(k, ma, da, prm, fns), n))
         d.M[:] = M0
     nb = len(t_jac)
     jac, jdot, core = float(np.mean(t_jac)), float(np.mean(t_dot)), float(np.mean(t_core))

@@ -11,7 +11,7 @@ round-off (ARCHITECTURE rule 12).
 Layout (all compiled code is model-independent, so one compile serves every
 model in the process):
 
-* ``apply_kernel(m, d, iprm, fprm, out, fns)`` -- ``njit(cache=True)``:
+* ``apply_kernel(m, d, prm, out, fns)`` -- ``njit(cache=True)``:
   reads mjData's arrays through raw pointers at the byte offsets of
   :func:`robofish_mj.hydro_core.data_field_offsets`, calls libmujoco's
   ``mj_applyFT`` / ``mj_objectVelocity`` / ``mj_jacSite`` / ``mj_solveM``
@@ -19,14 +19,14 @@ model in the process):
   the machine code holds no process-specific constant and can be cached on disk).
 * a ``cfunc(void(void*, void*))`` (:func:`callback`, cached on disk too) that looks the
   model address up in a small fixed table (:data:`CAPACITY` rows of
-  ``[m_ptr, iprm address, fprm address, last address]``), runs the kernel for
+  ``[m_ptr, prm address, last address]``), runs the kernel for
   a registered model and otherwise calls the fallback (the Python trampoline of
   ``hydro`` when Python-path models are installed too, else the callback that
   was installed before ``hydro``, else nothing). The table is the native mirror
   of ``hydro._REGISTRY``; only ``hydro.installed`` edits it, under its lock.
 
-Per-model constants (offsets, ids, volumes, fin parameters) live in two small
-arrays per model (``iprm`` int64, ``fprm`` float64, layouts below) kept alive by
+Per-model constants (offsets, ids, volumes, fin parameters) live in one record per
+model (:data:`MODEL`, a NumPy structured dtype read by field name) kept alive by
 the :class:`robofish_mj.hydro.Hydro`. The fin read-out is written into
 ``Hydro.last`` (its address is in the table). The kernel computes in its own
 stack-local scratch, so one model may be stepped from several threads at once
@@ -61,34 +61,42 @@ if numba is not None:
         symbol_address,
     )
 
-__all__ = ["CAPACITY", "callback", "callback_address", "register", "unregister", "set_fallback", "kernel_args"]
+__all__ = ["CAPACITY", "MODEL", "callback", "callback_address", "register", "unregister", "set_fallback", "kernel_args"]
 
 CAPACITY = 256  # models registered at once (natively) in one process
 
 MAX_BUOY = 16  # buoyant geoms
 MAX_NV = 64  # degrees of freedom
 MAX_NC = MAX_NV * (MAX_NV + 1) // 2  # nonzeros of the lower-triangular mass matrix
-# iprm layout (int64)
-I_QFRC, I_SITE_XPOS, I_SITE_XMAT, I_GEOM_XPOS, I_XMAT, I_QVEL, I_M = 0, 1, 2, 3, 4, 5, 6  # mjData byte offsets
-I_FIN_CENTRE, I_FIN_TE, I_HEAD, I_FIN_BODY, I_FIXED, I_OBJTYPE, I_NBUOY, I_NV = 7, 8, 9, 10, 11, 12, 13, 14
-I_ADDED_MASS, I_NC = 15, 16  # added mass on (0/1); nonzeros of mjData.M
-I_GEOMS = 17  # then nbuoy geom ids, then nbuoy body ids
-I_KIRCHHOFF = I_GEOMS + 2 * MAX_BUOY  # per buoyant geom: 1 = velocity-product added-mass terms from here
-I_M_ROWADR = I_KIRCHHOFF + MAX_BUOY  # the mass matrix's CSR structure (mjModel.M_rowadr, M_rownnz, M_colind)
-I_M_ROWNNZ = I_M_ROWADR + MAX_NV
-I_M_COLIND = I_M_ROWNNZ + MAX_NV
-# fprm layout (float64)
-F_INFLOW, F_RHO, F_SPAN, F_HALF_CHORD, F_LIFT, F_REACTIVE, F_DT = 0, 1, 2, 3, 4, 5, 6
-F_BUOY = 7  # then nbuoy buoyancy forces rho V g (N)
-F_ADDED = F_BUOY + MAX_BUOY  # per buoyant geom: added mass (3, kg) and inertia (3, kg m^2), body axes
-NI, NF = I_M_COLIND + MAX_NC, F_ADDED + 6 * MAX_BUOY  # fixed array lengths
+_I, _F = np.int64, np.float64
+# One model's constants, as the kernel reads them.
+MODEL = np.dtype([
+    # mjData byte offsets (data_field_offsets)
+    ("qfrc_passive", _I), ("site_xpos", _I), ("site_xmat", _I), ("geom_xpos", _I), ("xmat", _I), ("qvel", _I),
+    ("M", _I),
+    # ids: the fin-centre and trailing-edge sites, the head and fin bodies; the sites' object type (mjOBJ_SITE)
+    ("fin_centre", _I), ("fin_te", _I), ("head", _I), ("fin_body", _I), ("objtype", _I),
+    ("fixed", _I),  # 1 = the fish is held (inflow instead of its own velocity)
+    ("nbuoy", _I), ("nv", _I),
+    ("added_mass", _I),  # 1 = added mass on
+    ("nc", _I),  # nonzeros of mjData.M
+    ("geoms", _I, MAX_BUOY), ("bodies", _I, MAX_BUOY),  # buoyant geoms and their bodies
+    ("kirchhoff", _I, MAX_BUOY),  # per buoyant geom: 1 = the velocity-product added-mass terms
+    # the mass matrix's CSR structure (mjModel.M_rowadr, M_rownnz, M_colind)
+    ("m_rowadr", _I, MAX_NV), ("m_rownnz", _I, MAX_NV), ("m_colind", _I, MAX_NC),
+    # the fin (hydro.Hydro.fin_args): inflow speed (m/s), rho (kg/m^3), span, half chord (m), lift and reactive scales
+    ("inflow", _F), ("rho", _F), ("span", _F), ("half_chord", _F), ("lift_scale", _F), ("reactive_scale", _F),
+    ("dt", _F),  # physics step (s)
+    ("buoyancy", _F, MAX_BUOY),  # rho V g per buoyant geom (N)
+    ("am_mass", _F, (MAX_BUOY, 3)), ("am_inertia", _F, (MAX_BUOY, 3)),  # added mass (kg), inertia (kg m^2), body axes
+])
 
 _compiled: dict = {}
-# The native registry mirror: rows [m_ptr, iprm addr, fprm addr, last addr]; header
+# The native registry mirror: rows [m_ptr, MODEL record addr, last addr]; header
 # [count, fallback callback address (0 = none), then the addresses of mj_applyFT, mj_objectVelocity,
 # mj_jacSite, mj_solveM, mj_jac, mj_jacDot, mj_factorM].
 _LIB_FUNCTIONS = ("mj_applyFT", "mj_objectVelocity", "mj_jacSite", "mj_solveM", "mj_jac", "mj_jacDot", "mj_factorM")
-_TABLE = np.zeros((CAPACITY, 4), dtype=np.int64)
+_TABLE = np.zeros((CAPACITY, 3), dtype=np.int64)
 _HEAD = np.zeros(2 + len(_LIB_FUNCTIONS), dtype=np.int64)
 
 
@@ -109,34 +117,33 @@ if numba is not None:
     add_lower_csr = numba.njit(cache=True)(hydro_core.add_lower_csr)
 
     @numba.njit(cache=True)
-    def added_mass_kernel(m, d, iprm, fprm, fns):
+    def added_mass_kernel(m, d, prm, fns):
         """Added mass into mjData.M (refactorised) and its explicit terms into qfrc_passive: as
-        hydro.Hydro.add_added_mass."""
-        nv = iprm[I_NV]
-        nc = iprm[I_NC]
-        nb = iprm[I_NBUOY]
-        qfrc = numba.carray(as_voidptr(load_i64(d + iprm[I_QFRC])), (nv,), np.float64)
-        qvel = numba.carray(as_voidptr(load_i64(d + iprm[I_QVEL])), (nv,), np.float64)
-        M = numba.carray(as_voidptr(load_i64(d + iprm[I_M])), (nc,), np.float64)
-        geom_xpos = load_i64(d + iprm[I_GEOM_XPOS])
-        xmat = load_i64(d + iprm[I_XMAT])
+        hydro.Hydro.add_added_mass. ``prm``: the model's (1,) MODEL record."""
+        p = prm[0]
+        nv = p.nv
+        nc = p.nc
+        nb = p.nbuoy
+        qfrc = numba.carray(as_voidptr(load_i64(d + p.qfrc_passive)), (nv,), np.float64)
+        qvel = numba.carray(as_voidptr(load_i64(d + p.qvel)), (nv,), np.float64)
+        M = numba.carray(as_voidptr(load_i64(d + p.M)), (nc,), np.float64)
+        geom_xpos = load_i64(d + p.geom_xpos)
+        xmat = load_i64(d + p.xmat)
         jacs = np.zeros((4, 3, nv))
         A = np.zeros((nv, nv))
         f = np.zeros(nv)
         point = np.zeros(3)
         for k in range(nb):
-            g = iprm[I_GEOMS + k]
-            b = iprm[I_GEOMS + nb + k]
+            g = p.geoms[k]
+            b = p.bodies[k]
             gp = numba.carray(as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
             point[0], point[1], point[2] = gp[0], gp[1], gp[2]
             call_ptr5_int(fns[4], m, d, jacs[0].ctypes.data, jacs[1].ctypes.data, point.ctypes.data, b)
             call_ptr5_int(fns[5], m, d, jacs[2].ctypes.data, jacs[3].ctypes.data, point.ctypes.data, b)
             xm = numba.carray(as_voidptr(xmat + 72 * b), (9,), np.float64)
-            base = F_ADDED + 6 * k
-            added_mass_core(jacs[0], jacs[1], jacs[2], jacs[3], xm, fprm[base:base + 3], fprm[base + 3:base + 6],
-                            qvel, iprm[I_KIRCHHOFF + k] != 0, A, f)
-        add_lower_csr(M, A, iprm[I_M_ROWADR:I_M_ROWADR + nv], iprm[I_M_ROWNNZ:I_M_ROWNNZ + nv],
-                      iprm[I_M_COLIND:I_M_COLIND + nc])
+            added_mass_core(jacs[0], jacs[1], jacs[2], jacs[3], xm, p.am_mass[k], p.am_inertia[k], qvel,
+                            p.kirchhoff[k] != 0, A, f)
+        add_lower_csr(M, A, p.m_rowadr[:nv], p.m_rownnz[:nv], p.m_colind[:nc])
         call_passive(fns[6], m, d)  # mj_factorM(m, d): void(m, d), the same signature
         for i in range(nv):
             qfrc[i] += f[i]
@@ -155,50 +162,50 @@ if numba is not None:
 
 
     @numba.njit(cache=True)
-    def apply_kernel(m, d, iprm, fprm, out, fns):
+    def apply_kernel(m, d, prm, out, fns):
         """Add buoyancy and fin forces to qfrc_passive of the mjData at address d.
 
         The same steps as hydro.Hydro.apply: added mass, buoyancy per geom, fin-centre and
         trailing-edge velocities, fin_forces_core, one mj_applyFT at the fin centre
-        with the reactive force's moment about it. Writes the read-out into ``out`` (hydro_core.LAST_SIZE,).
+        with the reactive force's moment about it. ``prm``: the model's (1,) MODEL record. Writes the
+        read-out into ``out`` (hydro_core.LAST_SIZE,).
         """
-        if iprm[I_ADDED_MASS] != 0:
-            added_mass_kernel(m, d, iprm, fprm, fns)
-        qfrc = load_i64(d + iprm[I_QFRC])
-        site_xpos = load_i64(d + iprm[I_SITE_XPOS])
-        site_xmat = load_i64(d + iprm[I_SITE_XMAT])
-        geom_xpos = load_i64(d + iprm[I_GEOM_XPOS])
-        xmat = load_i64(d + iprm[I_XMAT])
+        p = prm[0]
+        if p.added_mass != 0:
+            added_mass_kernel(m, d, prm, fns)
+        qfrc = load_i64(d + p.qfrc_passive)
+        site_xpos = load_i64(d + p.site_xpos)
+        site_xmat = load_i64(d + p.site_xmat)
+        geom_xpos = load_i64(d + p.geom_xpos)
+        xmat = load_i64(d + p.xmat)
         # scratch: force 0:3, torque 3:6, point 6:9, v_centre 9:15, v_te 15:21, zero 21:24
         s = np.zeros(24)
         sp = s.ctypes.data
-        nb = iprm[I_NBUOY]
-        for k in range(nb):
-            g = iprm[I_GEOMS + k]
-            b = iprm[I_GEOMS + nb + k]
+        for k in range(p.nbuoy):
+            g = p.geoms[k]
+            b = p.bodies[k]
             gp = numba.carray(as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
             s[0] = 0.0
             s[1] = 0.0
-            s[2] = fprm[F_BUOY + k]
+            s[2] = p.buoyancy[k]
             s[6] = gp[0]
             s[7] = gp[1]
             s[8] = gp[2]
             call_applyft(fns[0], m, d, sp, sp + 8 * 21, sp + 8 * 6, b, qfrc)
-        fc = iprm[I_FIN_CENTRE]
-        te = iprm[I_FIN_TE]
-        call_objvel(fns[1], m, d, iprm[I_OBJTYPE], fc, sp + 8 * 9, 0)
-        call_objvel(fns[1], m, d, iprm[I_OBJTYPE], te, sp + 8 * 15, 0)
+        fc = p.fin_centre
+        te = p.fin_te
+        call_objvel(fns[1], m, d, p.objtype, fc, sp + 8 * 9, 0)
+        call_objvel(fns[1], m, d, p.objtype, te, sp + 8 * 15, 0)
         fin_xmat = numba.carray(as_voidptr(site_xmat + 72 * fc), (9,), np.float64)
-        head_xmat = numba.carray(as_voidptr(xmat + 72 * iprm[I_HEAD]), (9,), np.float64)
+        head_xmat = numba.carray(as_voidptr(xmat + 72 * p.head), (9,), np.float64)
         nx, ny, nz = fin_xmat[1], fin_xmat[4], fin_xmat[7]
-        nv = iprm[I_NV]
+        nv = p.nv
         m_c = effective_mass(m, d, fc, nx, ny, nz, nv, fns[2], fns[3])
         m_te = effective_mass(m, d, te, nx, ny, nz, nv, fns[2], fns[3])
         r = np.zeros(11)
         fin_forces_core(
-            fin_xmat, head_xmat, s[12:15], s[18:21], r, iprm[I_FIXED] != 0,
-            fprm[F_INFLOW], fprm[F_RHO], fprm[F_SPAN], fprm[F_HALF_CHORD], fprm[F_LIFT], fprm[F_REACTIVE],
-            fprm[F_DT], m_c, m_te,
+            fin_xmat, head_xmat, s[12:15], s[18:21], r, p.fixed != 0,
+            p.inflow, p.rho, p.span, p.half_chord, p.lift_scale, p.reactive_scale, p.dt, m_c, m_te,
         )
         pc = numba.carray(as_voidptr(site_xpos + 24 * fc), (3,), np.float64)
         pt = numba.carray(as_voidptr(site_xpos + 24 * te), (3,), np.float64)
@@ -213,7 +220,7 @@ if numba is not None:
         s[6] = pc[0]
         s[7] = pc[1]
         s[8] = pc[2]
-        call_applyft(fns[0], m, d, sp, sp + 8 * 3, sp + 8 * 6, iprm[I_FIN_BODY], qfrc)
+        call_applyft(fns[0], m, d, sp, sp + 8 * 3, sp + 8 * 6, p.fin_body, qfrc)
         for i in range(11):
             out[i] = r[i]
         out[11] += 1.0
@@ -224,13 +231,12 @@ if numba is not None:
     def dispatch(m, d, table_addr, head_addr):
         """Run the kernel if model m is in the table, else the fallback callback (if any)."""
         head = numba.carray(as_voidptr(head_addr), (2 + len(_LIB_FUNCTIONS),), np.int64)
-        table = numba.carray(as_voidptr(table_addr), (CAPACITY, 4), np.int64)
+        table = numba.carray(as_voidptr(table_addr), (CAPACITY, 3), np.int64)
         for i in range(head[0]):
             if table[i, 0] == m:
-                iprm = numba.carray(as_voidptr(table[i, 1]), (NI,), np.int64)
-                fprm = numba.carray(as_voidptr(table[i, 2]), (NF,), np.float64)
-                out = numba.carray(as_voidptr(table[i, 3]), (hydro_core.LAST_SIZE,), np.float64)
-                apply_kernel(m, d, iprm, fprm, out, head[2:])
+                prm = numba.carray(as_voidptr(table[i, 1]), (1,), MODEL)
+                out = numba.carray(as_voidptr(table[i, 2]), (hydro_core.LAST_SIZE,), np.float64)
+                apply_kernel(m, d, prm, out, head[2:])
                 return
         if head[1] != 0:
             call_passive(head[1], m, d)
@@ -274,8 +280,8 @@ def callback_address() -> int:
     return int(_build()["passive"].address)
 
 
-def kernel_args(h) -> tuple[np.ndarray, np.ndarray]:
-    """(iprm, fprm): the per-model constant arrays of a :class:`robofish_mj.hydro.Hydro` (layouts above)."""
+def kernel_args(h) -> np.ndarray:
+    """The (1,) MODEL record of a :class:`robofish_mj.hydro.Hydro`: the constants the kernel reads."""
     o = h.offsets
     ids = h.ids
     nb = len(h.geoms)
@@ -284,42 +290,34 @@ def kernel_args(h) -> tuple[np.ndarray, np.ndarray]:
     if h.nv > MAX_NV:
         raise ValueError(f"native callback supports at most {MAX_NV} degrees of freedom, model has {h.nv}")
     fixed, inflow_speed, rho, span, half_chord, lift_scale, reactive_scale = h.fin_args
-    iprm = np.zeros(NI, dtype=np.int64)
-    iprm[[I_QFRC, I_SITE_XPOS, I_SITE_XMAT, I_GEOM_XPOS, I_XMAT, I_QVEL, I_M]] = [
-        o["qfrc_passive"], o["site_xpos"], o["site_xmat"], o["geom_xpos"], o["xmat"], o["qvel"], o["M"]]
-    iprm[I_ADDED_MASS] = 1 if h.am_on else 0
-    iprm[I_NC] = h.nC
-    iprm[I_KIRCHHOFF:I_KIRCHHOFF + nb] = h.am_kirchhoff
-    iprm[I_M_ROWADR:I_M_ROWADR + h.nv] = h.m_rowadr
-    iprm[I_M_ROWNNZ:I_M_ROWNNZ + h.nv] = h.m_rownnz
-    iprm[I_M_COLIND:I_M_COLIND + h.nC] = h.m_colind
-    iprm[I_FIN_CENTRE], iprm[I_FIN_TE] = ids.fin_centre, ids.fin_te
-    iprm[I_HEAD], iprm[I_FIN_BODY] = ids.head, ids.fin_body
-    iprm[I_FIXED] = 1 if fixed else 0
-    iprm[I_OBJTYPE] = h.site_objtype
-    iprm[I_NBUOY] = nb
-    iprm[I_NV] = h.nv
-    iprm[I_GEOMS:I_GEOMS + nb] = h.geoms
-    iprm[I_GEOMS + nb:I_GEOMS + 2 * nb] = h.bodies
-    fprm = np.zeros(NF)
-    fprm[:F_BUOY] = (inflow_speed, rho, span, half_chord, lift_scale, reactive_scale, h.dt)
-    fprm[F_BUOY:F_BUOY + nb] = h.buoyancy
-    fprm[F_ADDED:F_ADDED + 6 * nb] = np.hstack([h.am_mass, h.am_inertia]).ravel()
-    return iprm, fprm
+    prm = np.zeros(1, dtype=MODEL)
+    p = prm[0]  # a view: writes go into prm
+    for name in ("qfrc_passive", "site_xpos", "site_xmat", "geom_xpos", "xmat", "qvel", "M"):
+        p[name] = o[name]
+    p["fin_centre"], p["fin_te"], p["head"], p["fin_body"] = ids.fin_centre, ids.fin_te, ids.head, ids.fin_body
+    p["objtype"], p["fixed"] = h.site_objtype, 1 if fixed else 0
+    p["nbuoy"], p["nv"], p["added_mass"], p["nc"] = nb, h.nv, 1 if h.am_on else 0, h.nC
+    p["geoms"][:nb], p["bodies"][:nb], p["kirchhoff"][:nb] = h.geoms, h.bodies, h.am_kirchhoff
+    p["m_rowadr"][:h.nv], p["m_rownnz"][:h.nv], p["m_colind"][:h.nC] = h.m_rowadr, h.m_rownnz, h.m_colind
+    p["inflow"], p["rho"], p["span"], p["half_chord"] = inflow_speed, rho, span, half_chord
+    p["lift_scale"], p["reactive_scale"], p["dt"] = lift_scale, reactive_scale, h.dt
+    p["buoyancy"][:nb] = h.buoyancy
+    p["am_mass"][:nb], p["am_inertia"][:nb] = h.am_mass, h.am_inertia
+    return prm
 
 
 def register(h) -> None:
     """Add a Hydro to the native table (call under ``hydro._REG_LOCK``)."""
     _build()
-    iprm, fprm = kernel_args(h)
-    h._native_arrays = (iprm, fprm)  # kept alive with the Hydro: their addresses are in the table
+    prm = kernel_args(h)
+    h._native_arrays = (prm,)  # kept alive with the Hydro: its address is in the table
     n = int(_HEAD[0])
     for i in range(n):
         if _TABLE[i, 0] == h.address:
             return
     if n >= CAPACITY:
         raise RuntimeError(f"more than {CAPACITY} models installed natively at once; leave some installed() blocks")
-    _TABLE[n] = (h.address, iprm.ctypes.data, fprm.ctypes.data, h.last.ctypes.data)
+    _TABLE[n] = (h.address, prm.ctypes.data, h.last.ctypes.data)
     _HEAD[0] = n + 1
 
 
