@@ -31,7 +31,7 @@ def register(sub) -> None:
         description="Run the free swim, Table 1-3 experiments, draw the figures, render P1/P2 videos, write a report.",
     )
     p.add_argument("--out", default="reproduction", metavar="DIR", help="output folder (default: ./reproduction)")
-    p.add_argument("--quick", action="store_true", help="shorter runs (a few minutes; what CI runs)")
+    p.add_argument("--quick", action="store_true", help="shorter runs, videos at 10 frames/s and 320x240 (a few minutes; what CI runs)")
     p.add_argument("--force", action="store_true", help="replace DIR if it exists")
     p.set_defaults(func=run)
 
