@@ -20,5 +20,5 @@ class _PaperTracks(dict):
 @pytest.fixture(scope="session")
 def paper_tracks():
     """The full-length P1 and P2 runs, simulated once per session and shared by the tests that read them
-    (test_guidance.py, test_tasks.py): each run is deterministic, so a second run would only repeat it."""
+    (test_guidance.py, test_tasks.py, test_experiments.py): each run is deterministic, so a second run would only repeat it."""
     return _PaperTracks()

@@ -123,10 +123,10 @@ def test_table2_roll_and_pitch_together():
 
 @slow
 @pytest.mark.parametrize("name", ["p1", "p2"])
-def test_table3_paper_paths(name):
+def test_table3_paper_paths(name, paper_tracks):
     """Table 3 over the paper's durations (P1 60 s, P2 64 s) with our guidance: every axis <= 0.15 m, 3-D <= 0.2 m
     (docs/validation.md, "The paper's claims"); measured 3-D P1 0.059 m, P2 0.006 m."""
-    r = run_track(name)
+    r = paper_tracks[name]
     assert r.duration_s == {"p1": 60.0, "p2": 64.0}[name]
     assert r.guidance == "ours"
     assert np.all(r.rmse_m <= 0.15), r.rmse_m
