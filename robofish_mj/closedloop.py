@@ -220,8 +220,8 @@ class ClosedLoop:
                         if nsample > 0:
                             rows = compiled.run(i, nsample)
                             k = counter["k"]
-                            for key, (a, b) in native_loop.REC_COLUMNS.items():
-                                rec[key][k:k + len(rows)] = rows[:, a:b].reshape(rec[key][k:k + len(rows)].shape)
+                            for key in native_loop.RECORD.names:
+                                rec[key][k:k + len(rows)] = rows[key].reshape(rec[key][k:k + len(rows)].shape)
                             counter["k"] = k + len(rows)
                             i_new = i + nsample * nb
                             if i_new // CHECK_EVERY > i // CHECK_EVERY:
@@ -311,84 +311,74 @@ class _CompiledStretch:
         m, ids = loop.model, loop.ids
         nl = native_loop
         offs = hydro.data_field_offsets(m)
-        self.iprm = iprm = np.zeros(nl.NI, dtype=np.int64)
-        iprm[[nl.I_TIME, nl.I_QPOS, nl.I_CTRL, nl.I_XMAT, nl.I_SITE_XPOS]] = [
-            offs["time"], offs["qpos"], offs["ctrl"], offs["xmat"], offs["site_xpos"]]
-        iprm[nl.I_HEAD], iprm[nl.I_CB] = ids.head, ids.cb_site
-        iprm[nl.I_OBJTYPE] = int(mujoco.mjtObj.mjOBJ_SITE)
-        iprm[nl.I_NB], iprm[nl.I_RECORD_EVERY] = nb, record_every
-        iprm[nl.I_BALLAST_ACT:nl.I_BALLAST_ACT + 2] = loop._ballast_ids
-        iprm[nl.I_BALLAST_QPOS:nl.I_BALLAST_QPOS + 2] = ids.ballast_qpos
-        iprm[nl.I_CHAIN_QPOS:nl.I_CHAIN_QPOS + 4] = ids.chain_qpos
-        iprm[nl.I_NACT] = len(acts)
-        iprm[nl.I_ACTS:nl.I_ACTS + len(acts)] = acts
-        self.fprm = np.zeros(nl.NF)
-        self.fprm[nl.F_DT] = loop._dt
-        self.fprm[nl.F_SPLIT:nl.F_SPLIT + 5] = loop.drive.split_args
-        self.fprm[nl.F_RAMP] = loop.drive.ramp_time
+        self.prm = np.zeros(1, dtype=nl.PARAMS)
+        p = self.prm[0]  # a view: writes go into the array
+        p["time_offset_bytes"], p["qpos_offset"], p["ctrl_offset"] = offs["time"], offs["qpos"], offs["ctrl"]
+        p["xmat_offset"], p["site_xpos_offset"] = offs["xmat"], offs["site_xpos"]
+        p["head"], p["cb_site"], p["objtype"] = ids.head, ids.cb_site, int(mujoco.mjtObj.mjOBJ_SITE)
+        p["steps_per_sample"], p["record_every"] = nb, record_every
+        p["ballast_act"], p["ballast_qpos"], p["chain_qpos"] = loop._ballast_ids, ids.ballast_qpos, ids.chain_qpos
+        p["nact"] = len(acts)
+        p["acts"][:len(acts)] = acts
+        p["dt"], p["split"], p["ramp_time"] = loop._dt, loop.drive.split_args, loop.drive.ramp_time
         self.gains = np.array([[float(x) for x in getattr(loop.config, name).core_args] for name in
                                ("speed", "yaw", "pitch", "roll")])
         self.fns = nl.functions()
         self.tblock = (np.arange(nb) + 1) * loop._dt
         self.drive_args = loop.drive.core_args
         # load (or compile) the kernel now, in the set-up: a call with no samples
-        nl.run_samples(m._address, loop.data._address, self.fns, iprm.copy(), self.fprm.copy(), self.gains,
-                       np.zeros((4, 4)), np.zeros((1, 1)), np.zeros((1, 3)), np.zeros((0, nl.NS)),
-                       *self.drive_args, np.zeros((0, nl.NREC)))
+        nl.run_samples(m._address, loop.data._address, self.fns, self.prm.copy(), self.gains,
+                       np.zeros((4, 4)), np.zeros((1, 1)), np.zeros((1, 3)), np.zeros(0, nl.SAMPLE),
+                       *self.drive_args, np.zeros(0, nl.RECORD))
 
     def run(self, i: int, nsample: int) -> np.ndarray:
-        """nsample samples from step i on (the first one due now); returns the record rows (n, 18)."""
+        """nsample samples from step i on (the first one due now); returns the record rows, (n,) RECORD."""
         nl, loop, d = native_loop, self.loop, self.loop.data
-        ap, iprm, fprm = loop.autopilot, self.iprm, self.fprm
+        ap, prm = loop.autopilot, self.prm
+        p = prm[0]
         nb, offset = self.nb, loop._t_offset
         ts = nl.step_times(d.time, loop._dt, nsample * nb)[:-1:nb] - offset  # the sample times (s)
-        samples = np.full((nsample, nl.NS), math.nan)
-        samples[:, nl.S_T] = ts
+        samples = np.zeros(nsample, dtype=nl.SAMPLE)
+        samples["t"] = ts
         path_mode = ap.mode == "path"
-        iprm[nl.I_PATH] = 1 if path_mode else 0
+        p["path_mode"] = 1 if path_mode else 0
         if path_mode:
             here, ahead, vel, tangent, turn_ff = ap.path_samples(ts)
-            samples[:, nl.S_FF] = turn_ff
-            samples[:, nl.S_HERE:nl.S_HERE + 3] = here
-            samples[:, nl.S_AHEAD:nl.S_AHEAD + 3] = ahead
-            samples[:, nl.S_VEL:nl.S_VEL + 3] = vel
-            samples[:, nl.S_TAN:nl.S_TAN + 2] = tangent
+            samples["turn_ff"], samples["here"], samples["ahead"] = turn_ff, here, ahead
+            samples["velocity"], samples["tangent"] = vel, tangent
+            samples["setpoint"] = math.nan
             zeta, v_max, look, along, min_distance = ap.path_options
-            fprm[[nl.F_ZETA, nl.F_VMAX, nl.F_MIND]] = zeta, v_max, min_distance
-            iprm[nl.I_LOOKAHEAD], iprm[nl.I_ALONG] = int(look), int(along)
+            p["zeta"], p["v_max"], p["min_distance"] = zeta, v_max, min_distance
+            p["lookahead"], p["along_track"] = int(look), int(along)
         else:
-            samples[:, nl.S_SET:nl.S_SET + 4] = ap.setpoint_samples(ts)
-            samples[:, nl.S_FF] = 0.0
+            samples["setpoint"] = ap.setpoint_samples(ts)
         mem = ap.state()
         rlc = np.array([[c.u, c.e_prev, c.s, float(c.saturated)] for c in mem.controllers])
         speed_buf, speed_count = mem.speed_buffer, mem.speed_count
         fbuf, fcount, yaw_prev, yaw_turns, nwin = loop.filter.state()
-        iprm[nl.I_SPEED_COUNT], iprm[nl.I_FILTER_COUNT] = speed_count, fcount
-        iprm[nl.I_WIN:nl.I_WIN + 3] = nwin
-        iprm[nl.I_STEP0] = i
-        fprm[nl.F_OFFSET], fprm[nl.F_YAW_PREV], fprm[nl.F_YAW_TURNS] = offset, yaw_prev, yaw_turns
-        fprm[nl.F_PHASE] = loop._phase
-        rec = np.zeros(((i + nsample * nb) // self.record_every - i // self.record_every, nl.NREC))
+        p["speed_count"], p["filter_count"], p["windows"], p["step"] = speed_count, fcount, nwin, i
+        p["time_offset"], p["yaw_prev"], p["yaw_turns"], p["phase"] = offset, yaw_prev, yaw_turns, loop._phase
+        rec = np.zeros((i + nsample * nb) // self.record_every - i // self.record_every, dtype=nl.RECORD)
         t_abs0 = float(d.time)
-        taken = nl.run_samples(loop.model._address, d._address, self.fns, iprm, fprm, self.gains, rlc, speed_buf,
+        taken = nl.run_samples(loop.model._address, d._address, self.fns, prm, self.gains, rlc, speed_buf,
                                fbuf, samples, *self.drive_args, rec)
         if taken == nl.RESET:
-            t_bad = t_abs0 + (int(iprm[nl.I_STEP0]) - i) * loop._dt
+            t_bad = t_abs0 + (int(p["step"]) - i) * loop._dt
             check_finite(d, t_bad)
             raise DivergenceError(f"simulation diverged at t = {t_bad:.3f} s: MuJoCo reset the state")
         if taken != nsample * nb:
             raise RuntimeError(f"native closed loop lost the sample clock at t = {d.time - offset:.6f} s "
                                f"(code {taken}); reset() the loop, run it with native=False and report this")
-        refs = fprm[nl.F_REFS:nl.F_REFS + 5]
+        refs = p["references"]
         t0 = float(ts[0]) if mem.t0 is None else mem.t0
         ap.load_state(replace(
             mem, controllers=tuple(RLCState(float(u), float(e), float(sv), bool(sat)) for u, e, sv, sat in rlc),
-            speed_buffer=speed_buf, speed_count=int(iprm[nl.I_SPEED_COUNT]),
+            speed_buffer=speed_buf, speed_count=int(p["speed_count"]),
             references=References(*(None if math.isnan(x) else float(x) for x in refs[:4]), speed_feedback=float(refs[4])),
-            turn_ff=float(fprm[nl.F_FF]), t0=t0, t_last=float(ts[-1]),
+            turn_ff=float(p["turn_ff"]), t0=t0, t_last=float(ts[-1]),
             next_sample=next_sample_time(t0, float(ts[-1]), loop.config.sample_time)))
-        loop.filter.restore(int(iprm[nl.I_FILTER_COUNT]), float(fprm[nl.F_YAW_PREV]), float(fprm[nl.F_YAW_TURNS]))
-        loop._phase = float(fprm[nl.F_PHASE])
+        loop.filter.restore(int(p["filter_count"]), float(p["yaw_prev"]), float(p["yaw_turns"]))
+        loop._phase = float(p["phase"])
         loop._next_sample = float(ts[-1]) + loop.config.sample_time
         return rec
 

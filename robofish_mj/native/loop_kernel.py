@@ -20,6 +20,10 @@ reading the path and the set points at the sample times (vectorised, before each
 stretch), the divergence checks and progress between stretches, and the autopilot objects, whose memory is copied in and out
 (:class:`~robofish_mj.control.autopilot.Autopilot` stays the reference and the
 state of record). ``tests/test_native.py`` checks the result against the per-step loop.
+
+The kernel's inputs and outputs are NumPy structured arrays, read and written by field name:
+:data:`PARAMS` (one row: mjData offsets, ids, options and the memory a stretch carries on),
+:data:`SAMPLE` (one per autopilot sample) and :data:`RECORD` (one per recorded step).
 """
 
 from __future__ import annotations
@@ -35,32 +39,45 @@ from ..model import euler_zyx as _euler_zyx
 from . import _ffi
 from ._ffi import available, mujoco_library
 
-__all__ = ["available", "run_samples", "step_times", "REC_COLUMNS",
-           "I_NB", "I_RECORD_EVERY", "I_STEP0", "I_SPEED_COUNT", "I_FILTER_COUNT", "I_PATH", "F_YAW_PREV",
-           "F_YAW_TURNS"]
+__all__ = ["available", "run_samples", "step_times", "functions", "PARAMS", "SAMPLE", "RECORD", "MAX_ACTS",
+           "LOST_TIME", "RESET"]
 
-# Columns of the record rows the kernel writes: t (s), position NED (m), euler (rad, yaw wrapped),
-# u (m/s), command (4), ballast qpos (m, 2), chain joint angles (rad, 4), drive (frequency Hz, amplitude scale).
-REC_COLUMNS = {"t": (0, 1), "position": (1, 4), "euler": (4, 7), "u": (7, 8), "command": (8, 12),
-               "ballast": (12, 14), "joint_angles": (14, 18), "drive": (18, 20)}
-NREC = 20
-# Per-sample input columns: predicted sample time t (s), path(t) (3), path(t + look-ahead) (3),
-# path'(t) (3), tangent (pitch, yaw) (2), set points (speed, yaw, pitch, roll; NaN = open loop) (4), the
-# turning bias fed forward (rad; 0 in set-point mode).
-S_T, S_HERE, S_AHEAD, S_VEL, S_TAN, S_SET, S_FF, NS = 0, 1, 4, 7, 10, 12, 16, 17
-
-# iprm (int64): mjData byte offsets, ids, counters (the counters are read and written back).
-(I_TIME, I_QPOS, I_CTRL, I_XMAT, I_SITE_XPOS, I_HEAD, I_CB, I_OBJTYPE, I_NB, I_RECORD_EVERY, I_STEP0,
- I_SPEED_COUNT, I_FILTER_COUNT, I_PATH, I_LOOKAHEAD, I_ALONG, I_WIN, I_BALLAST_ACT, I_BALLAST_QPOS, I_CHAIN_QPOS,
- I_NACT, I_ACTS) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 19, 21, 23, 27, 28)
-MAX_ACTS = 8
-NI = I_ACTS + MAX_ACTS
-# fprm (float64): dt (s), time offset (s), zeta (1/s), v_max (m/s), min distance (m), yaw filter memory (rad),
-# then the last references (speed, yaw, pitch, roll, speed feedback), the beat phase (rad, read and written),
-# the ramp time (s) and the drive split's (f_ref, f_min, f_max (Hz), theta_max, joint limit (rad)).
-# and the last sample's turning bias fed forward (rad, written).
-F_DT, F_OFFSET, F_ZETA, F_VMAX, F_MIND, F_YAW_PREV, F_YAW_TURNS, F_REFS, F_PHASE, F_RAMP, F_SPLIT, F_FF, NF = (
-    0, 1, 2, 3, 4, 5, 6, 7, 12, 13, 14, 19, 20)
+MAX_ACTS = 8  # tail actuators the kernel drives
+_I, _F = np.int64, np.float64
+# What run_samples reads from and writes back into its one-row parameter array ("read/written": the
+# memory the stretch carries on; the rest is constant over a run).
+PARAMS = np.dtype([
+    # mjData byte offsets (data_field_offsets)
+    ("time_offset_bytes", _I), ("qpos_offset", _I), ("ctrl_offset", _I), ("xmat_offset", _I),
+    ("site_xpos_offset", _I),
+    # ids: the head body, the centre-of-buoyancy site and its object type (mjOBJ_SITE)
+    ("head", _I), ("cb_site", _I), ("objtype", _I),
+    ("steps_per_sample", _I), ("record_every", _I),
+    ("step", _I),  # physics steps taken since the run began (read/written)
+    ("speed_count", _I), ("filter_count", _I),  # ring-buffer counters (read/written)
+    ("path_mode", _I), ("lookahead", _I), ("along_track", _I),  # 0/1 flags of the guidance
+    ("windows", _I, 3),  # attitude filter windows (roll, pitch, yaw), samples
+    ("ballast_act", _I, 2), ("ballast_qpos", _I, 2), ("chain_qpos", _I, 4),
+    ("nact", _I), ("acts", _I, MAX_ACTS),  # the tail actuators, in the drive's order
+    ("dt", _F),  # physics step (s)
+    ("time_offset", _F),  # d.time at the run's t = 0 (s)
+    ("zeta", _F), ("v_max", _F), ("min_distance", _F),  # guidance: 1/s, m/s, m
+    ("yaw_prev", _F), ("yaw_turns", _F),  # yaw unwrapping memory (rad, turns; read/written)
+    ("references", _F, 5),  # last references (speed, yaw, pitch, roll; NaN = open loop) and speed feedback (written)
+    ("phase", _F),  # the beat phase (rad, read/written)
+    ("ramp_time", _F),  # s
+    ("split", _F, 5),  # the drive split's f_ref, f_min, f_max (Hz), theta_max, joint limit (rad)
+    ("turn_ff", _F),  # the last sample's turning bias fed forward (rad, written)
+])
+# One autopilot sample's inputs: its predicted time (s), path(t), path(t + look-ahead), path'(t) (NED, m, m/s),
+# the tangent (pitch, yaw) (rad), the set points (speed, yaw, pitch, roll; NaN = open loop) and the turning
+# bias fed forward (rad; 0 in set-point mode).
+SAMPLE = np.dtype([("t", _F), ("here", _F, 3), ("ahead", _F, 3), ("velocity", _F, 3), ("tangent", _F, 2),
+                   ("setpoint", _F, 4), ("turn_ff", _F)])
+# One record row: t (s), position NED (m), euler (rad, yaw wrapped), u (m/s), command (4), ballast qpos (m, 2),
+# chain joint angles (rad, 4), drive (frequency Hz, amplitude scale).
+RECORD = np.dtype([("t", _F), ("position", _F, 3), ("euler", _F, 3), ("u", _F), ("command", _F, 4),
+                   ("ballast", _F, 2), ("joint_angles", _F, 4), ("drive", _F, 2)])
 # Return codes of run_samples besides the number of steps taken (>= 0).
 LOST_TIME, RESET = -1, -2
 
@@ -94,11 +111,11 @@ if _ffi.numba is not None:
     ramp_core = numba.njit(cache=True)(taildrive.ramp_core)
 
     @numba.njit(cache=True)
-    def _read_state(m, d, iprm, fns, vel, rn, out):
+    def _read_state(m, d, p, fns, vel, rn, out):
         """out[0:8] = position NED (3), euler NED (3), u, (unused): what FishState reads (NED flips)."""
-        site_xpos = numba.carray(_ptr(_load(d + iprm[I_SITE_XPOS]) + 24 * iprm[I_CB]), (3,), np.float64)
-        xm = numba.carray(_ptr(_load(d + iprm[I_XMAT]) + 72 * iprm[I_HEAD]), (3, 3), np.float64)
-        call_objvel(fns[0], m, d, iprm[I_OBJTYPE], iprm[I_CB], vel.ctypes.data, 1)
+        site_xpos = numba.carray(_ptr(_load(d + p.site_xpos_offset) + 24 * p.cb_site), (3,), np.float64)
+        xm = numba.carray(_ptr(_load(d + p.xmat_offset) + 72 * p.head), (3, 3), np.float64)
+        call_objvel(fns[0], m, d, p.objtype, p.cb_site, vel.ctypes.data, 1)
         f = (1.0, -1.0, -1.0)  # NED_FLIP = diag(1, -1, -1): R_ned = F R F
         for i in range(3):
             out[i] = f[i] * site_xpos[i]
@@ -109,20 +126,31 @@ if _ffi.numba is not None:
         out[6] = vel[3]  # body-x velocity at the centre of buoyancy (m/s)
 
     @numba.njit(cache=True)
-    def run_samples(m, d, fns, iprm, fprm, gains, rlc, speed_buf, filter_buf, samples, drive_cos, drive_sin,
+    def run_samples(m, d, fns, prm, gains, rlc, speed_buf, filter_buf, samples, drive_cos, drive_sin,
                     bias_gain, rate_gain, rec):
-        """Run samples.shape[0] autopilot samples of I_NB physics steps each; see the module docstring.
+        """Run len(samples) autopilot samples of ``steps_per_sample`` physics steps each; see the module docstring.
 
-        Returns the number of physics steps taken, or LOST_TIME (d.time is not the predicted
-        sample time) or RESET (MuJoCo reset a bad state: d.time went back). Updates the
-        memory in iprm / fprm / rlc / speed_buf / filter_buf; rows of ``rec`` are written at
-        every step count that is a multiple of I_RECORD_EVERY (counted from iprm[I_STEP0]).
+        Args:
+            m, d: mjModel and mjData addresses.
+            fns: :func:`functions`.
+            prm: (1,) PARAMS; its read/written fields carry the memory on.
+            gains: (4, 11) the speed, yaw, pitch and roll channels' ``rlc_core`` arguments.
+            rlc: (4, 4) the channels' (u, e_prev, s, saturated) memory (read/written).
+            speed_buf, filter_buf: the speed (n, 1) and attitude (n, 3) ring buffers (read/written).
+            samples: (n,) SAMPLE.
+            drive_cos, drive_sin, bias_gain, rate_gain: the tail drive (``TailDrive.core_args``).
+            rec: RECORD rows, written at every step count that is a multiple of ``record_every``.
+
+        Returns:
+            The number of physics steps taken, or LOST_TIME (d.time is not the predicted
+            sample time) or RESET (MuJoCo reset a bad state: d.time went back).
         """
-        time = numba.carray(_ptr(d + iprm[I_TIME]), (1,), np.float64)
-        ctrl = numba.carray(_ptr(_load(d + iprm[I_CTRL])), (1 << 20,), np.float64)
-        qpos = numba.carray(_ptr(_load(d + iprm[I_QPOS])), (1 << 20,), np.float64)
-        nb, every, nact = iprm[I_NB], iprm[I_RECORD_EVERY], iprm[I_NACT]
-        dt, offset = fprm[F_DT], fprm[F_OFFSET]
+        p = prm[0]
+        time = numba.carray(_ptr(d + p.time_offset_bytes), (1,), np.float64)
+        ctrl = numba.carray(_ptr(_load(d + p.ctrl_offset)), (1 << 20,), np.float64)
+        qpos = numba.carray(_ptr(_load(d + p.qpos_offset)), (1 << 20,), np.float64)
+        nb, every, nact = p.steps_per_sample, p.record_every, p.nact
+        dt, offset = p.dt, p.time_offset
         vel = np.zeros(6)
         rn = np.zeros((3, 3))
         st = np.zeros(8)
@@ -132,37 +160,38 @@ if _ffi.numba is not None:
         feedback = np.zeros(4)
         tail = np.zeros(drive_cos.shape[1])
         two_pi = 2.0 * np.pi
-        step = iprm[I_STEP0]
+        step = p.step
         nrec = 0
         taken = 0
         for k in range(samples.shape[0]):
+            s = samples[k]
             t = time[0] - offset
-            if abs(t - samples[k, S_T]) > 1e-9:
+            if abs(t - s.t) > 1e-9:
                 return LOST_TIME
             # measurement: closedloop.ClosedLoop.measure
-            _read_state(m, d, iprm, fns, vel, rn, st)
-            yaw_c, fprm[F_YAW_TURNS] = unwrap_turns(st[5], fprm[F_YAW_PREV], fprm[F_YAW_TURNS])
-            fprm[F_YAW_PREV] = st[5]
+            _read_state(m, d, p, fns, vel, rn, st)
+            yaw_c, p.yaw_turns = unwrap_turns(st[5], p.yaw_prev, p.yaw_turns)
+            p.yaw_prev = st[5]
             row3[0], row3[1], row3[2] = st[3], st[4], yaw_c
-            iprm[I_FILTER_COUNT] = ring_push(filter_buf, iprm[I_FILTER_COUNT], row3)
-            cnt = iprm[I_FILTER_COUNT]
-            roll_f = ring_mean(filter_buf, cnt, 0, iprm[I_WIN])
-            pitch_f = ring_mean(filter_buf, cnt, 1, iprm[I_WIN + 1])
-            yaw_f = remainder_2pi(ring_mean(filter_buf, cnt, 2, iprm[I_WIN + 2]))
+            p.filter_count = ring_push(filter_buf, p.filter_count, row3)
+            cnt = p.filter_count
+            roll_f = ring_mean(filter_buf, cnt, 0, p.windows[0])
+            pitch_f = ring_mean(filter_buf, cnt, 1, p.windows[1])
+            yaw_f = remainder_2pi(ring_mean(filter_buf, cnt, 2, p.windows[2]))
             # autopilot sample: Autopilot._sample
             row1[0] = st[6]
-            iprm[I_SPEED_COUNT] = ring_push(speed_buf, iprm[I_SPEED_COUNT], row1)
-            v_fb = ring_mean(speed_buf, iprm[I_SPEED_COUNT], 0, speed_buf.shape[0])
-            if iprm[I_PATH] != 0:
-                s = samples[k]
+            p.speed_count = ring_push(speed_buf, p.speed_count, row1)
+            v_fb = ring_mean(speed_buf, p.speed_count, 0, speed_buf.shape[0])
+            if p.path_mode != 0:
+                here, ahead, vel_p, tan = s.here, s.ahead, s.velocity, s.tangent
                 v_ref, psi_ref, theta_ref = path_references_core(
-                    st[0], st[1], st[2], s[S_HERE], s[S_HERE + 1], s[S_HERE + 2], s[S_AHEAD], s[S_AHEAD + 1],
-                    s[S_AHEAD + 2], s[S_VEL], s[S_VEL + 1], s[S_VEL + 2], s[S_TAN], s[S_TAN + 1], fprm[F_ZETA],
-                    fprm[F_VMAX], iprm[I_LOOKAHEAD] != 0, iprm[I_ALONG] != 0, fprm[F_MIND])
+                    st[0], st[1], st[2], here[0], here[1], here[2], ahead[0], ahead[1], ahead[2],
+                    vel_p[0], vel_p[1], vel_p[2], tan[0], tan[1], p.zeta, p.v_max, p.lookahead != 0,
+                    p.along_track != 0, p.min_distance)
                 refs[0], refs[1], refs[2], refs[3] = v_ref, psi_ref, theta_ref, 0.0
             else:
                 for c in range(4):
-                    refs[c] = samples[k, S_SET + c]
+                    refs[c] = s.setpoint[c]
             feedback[0], feedback[1], feedback[2], feedback[3] = v_fb, yaw_f, pitch_f, roll_f
             for c in range(4):
                 if refs[c] == refs[c]:  # NaN = open loop: hold the output
@@ -170,48 +199,49 @@ if _ffi.numba is not None:
                     u, e, s_, sat = rlc_core(rlc[c, 0], rlc[c, 1], refs[c], feedback[c], g[0], g[1], g[2], g[3],
                                              g[4], g[5], g[6], g[7], g[8], g[9], g[10] != 0.0)
                     rlc[c, 0], rlc[c, 1], rlc[c, 2], rlc[c, 3] = u, e, s_, 1.0 if sat else 0.0
-                fprm[F_REFS + c] = refs[c]
-            fprm[F_REFS + 4] = v_fb
+                p.references[c] = refs[c]
+            p.references[4] = v_fb
             # nb physics steps: closedloop.ClosedLoop._apply + mj_step
             b = rlc[1, 0]
-            if samples[k, S_FF] != 0.0:  # Autopilot._current_command
-                b = turn_with_feedforward(b, samples[k, S_FF], gains[1, 6], gains[1, 7])
-            fprm[F_FF] = samples[k, S_FF]
-            f, a = split_drive_core(rlc[0, 0], b, fprm[F_SPLIT], fprm[F_SPLIT + 1], fprm[F_SPLIT + 2],
-                                    fprm[F_SPLIT + 3], fprm[F_SPLIT + 4])
+            if s.turn_ff != 0.0:  # Autopilot._current_command
+                b = turn_with_feedforward(b, s.turn_ff, gains[1, 6], gains[1, 7])
+            p.turn_ff = s.turn_ff
+            sp = p.split
+            f, a = split_drive_core(rlc[0, 0], b, sp[0], sp[1], sp[2], sp[3], sp[4])
             omega = two_pi * f
             for j in range(nb):
-                fprm[F_PHASE] += omega * dt
-                sr, dsr = ramp_core(time[0] - offset + dt, fprm[F_RAMP])
-                drive_controls_core(fprm[F_PHASE], omega, sr, dsr, drive_cos, drive_sin, bias_gain, rate_gain, a, b,
-                                    tail)
+                p.phase += omega * dt
+                sr, dsr = ramp_core(time[0] - offset + dt, p.ramp_time)
+                drive_controls_core(p.phase, omega, sr, dsr, drive_cos, drive_sin, bias_gain, rate_gain, a, b, tail)
                 for q in range(nact):
-                    ctrl[iprm[I_ACTS + q]] = tail[q]
-                ctrl[iprm[I_BALLAST_ACT]] = rlc[2, 0]
-                ctrl[iprm[I_BALLAST_ACT + 1]] = rlc[3, 0]
+                    ctrl[p.acts[q]] = tail[q]
+                ctrl[p.ballast_act[0]] = rlc[2, 0]
+                ctrl[p.ballast_act[1]] = rlc[3, 0]
                 t_before = time[0]
                 call_passive(fns[1], m, d)  # mj_step(m, d): same void(m, d) signature
                 taken += 1
                 step += 1
                 if time[0] < t_before + 0.5 * dt:
-                    iprm[I_STEP0] = step
+                    p.step = step
                     return RESET
                 if step % every == 0:
-                    _read_state(m, d, iprm, fns, vel, rn, st)
-                    out = rec[nrec]
-                    out[0] = time[0] - offset
-                    for i in range(7):
-                        out[1 + i] = st[i]
+                    _read_state(m, d, p, fns, vel, rn, st)
+                    r = rec[nrec]
+                    r.t = time[0] - offset
+                    for i in range(3):
+                        r.position[i] = st[i]
+                        r.euler[i] = st[3 + i]
+                    r.u = st[6]
                     for c in range(4):
-                        out[8 + c] = rlc[c, 0]
-                    out[9] = b
-                    out[12] = qpos[iprm[I_BALLAST_QPOS]]
-                    out[13] = qpos[iprm[I_BALLAST_QPOS + 1]]
+                        r.command[c] = rlc[c, 0]
+                    r.command[1] = b
+                    for i in range(2):
+                        r.ballast[i] = qpos[p.ballast_qpos[i]]
                     for i in range(4):
-                        out[14 + i] = qpos[iprm[I_CHAIN_QPOS + i]]
-                    out[18], out[19] = f, a
+                        r.joint_angles[i] = qpos[p.chain_qpos[i]]
+                    r.drive[0], r.drive[1] = f, a
                     nrec += 1
-        iprm[I_STEP0] = step
+        p.step = step
         return taken
 
 
