@@ -70,8 +70,9 @@ def test_inconsistent_mass_layout_is_rejected():
 def test_default_timestep_agrees_with_a_quarter_millisecond():
     """The default step against dt = 0.25 ms, same integrator: open-loop forward speed (6 s from rest)
     and P2's closed-loop 3-D RMSE (first 10 s) within 2 %, the criterion the default is held to
-    (docs/decisions.md, "Time step and integrator"). Measured at 1 ms: speed +0.05 %, RMSE +1.2 %;
-    2.5 ms gives +3.0 % on P2 whole (benchmarks/default_timestep.py)."""
+    (docs/decisions.md, "Time step and integrator"). Measured over these 10 s: 1 ms +1.2 % (speed
+    +0.05 %), 2.5 ms +4.3 %; 5 ms -1.5 % here but +3.9 % over the whole path, which
+    benchmarks/default_timestep.py measures with Table 1."""
     from robofish_mj import experiments, openloop
 
     fine = DEFAULT.replace(timestep=0.00025)
