@@ -241,14 +241,10 @@ def _decimate(pts: np.ndarray, max_segments: int) -> np.ndarray:
     return pts[idx]
 
 
-def _swap_geoms(a, b) -> None:
-    """Exchange two mujoco.MjvGeom of a scene, field by field."""
+def _copy_geom(src, dst) -> None:
+    """Copy one mujoco.MjvGeom of a scene onto another, field by field."""
     for f in _GEOM_FIELDS:
-        va, vb = getattr(a, f), getattr(b, f)
-        if isinstance(va, np.ndarray):
-            va, vb = va.copy(), vb.copy()
-        setattr(a, f, vb)
-        setattr(b, f, va)
+        setattr(dst, f, getattr(src, f))
 
 
 _GEOM_FIELDS = tuple(f for f in dir(mujoco.MjvGeom) if not f.startswith("_"))
@@ -406,15 +402,16 @@ class FrameRenderer:
             if lo >= hi:
                 return
         centre = pos + depth_m * fwd + 0.5 * (lo + hi) * y
-        g = scn.geoms[scn.ngeom]
+        if scn.ngeom:  # the backdrop goes first: move the first geom to the end
+            _copy_geom(scn.geoms[0], scn.geoms[scn.ngeom])
+        scn.ngeom += 1
+        g = scn.geoms[0]
         mat = np.column_stack([right, y, -fwd])
         rgba = np.array([*self.model.vis.rgba.fog[:3], 1.0], dtype=np.float32)
         size = np.array([half_m, 0.5 * (hi - lo), half_m])  # grid spacing (3rd) = half-size: 2 x 2 quads
         mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_PLANE, size, centre, mat.ravel(), rgba)
         g.category = mujoco.mjtCatBit.mjCAT_DECOR
         g.specular = 0.0
-        scn.ngeom += 1
-        _swap_geoms(scn.geoms[0], g)
 
     @property
     def scene(self):

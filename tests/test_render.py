@@ -71,6 +71,40 @@ def test_fish_visible_in_tracking_view_and_water_coloured(frames, scene):
     assert top[2] > top[0] and top[1] > top[0], f"background is not blue-green water: {top}"
 
 
+@pytest.mark.parametrize("x_m", [0.0, 23.0])  # the start and P1's far end (23 m out)
+def test_backdrop_draws_what_the_skybox_showed(frames, scene, x_m):
+    """The fog-coloured backdrop (drawn instead of the skybox) and the nearest-minified sand give
+    the frame MuJoCo's own skybox and trilinear sand give, from every camera; a gap between the
+    floor and the backdrop, or a backdrop nearer than the fog's end, would show as black or
+    unfogged pixels."""
+    from OpenGL import GL
+
+    m, d0 = scene
+    d = mujoco.MjData(m)
+    d.qpos[:] = d0.qpos
+    d.qpos[0] = x_m
+    mujoco.mj_forward(m, d)
+    floor_tex = int(m.mat_texid[m.geom_matid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")], 1])
+    for cam, fr in frames.items():
+        assert fr.backdrop and not fr.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
+        new = fr.render(d).astype(int)
+        con = fr._renderer._mjr_context
+        try:
+            fr.backdrop = False
+            fr.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1
+            GL.glBindTexture(GL.GL_TEXTURE_2D, int(con.texture[floor_tex]))
+            assert GL.glGetTexParameteriv(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER) == GL.GL_NEAREST
+            GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_LINEAR)
+            old = fr.render(d).astype(int)
+        finally:
+            fr.backdrop = True
+            fr.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+            GL.glBindTexture(GL.GL_TEXTURE_2D, int(con.texture[floor_tex]))
+            GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_NEAREST)
+        diff = np.abs(new - old)
+        assert diff.mean() < 0.5 and diff.max() <= 12, f"{cam} at x={x_m} m: mean {diff.mean():.2f}, max {diff.max()}"
+
+
 def test_path_and_trail_overlays_show(frames, scene):
     fr, d = frames["top"], scene[1]
     th = np.linspace(0, 2 * np.pi, 100)
