@@ -21,7 +21,7 @@ import numpy as np
 from robofish_mj.experiments import run_track
 from robofish_mj.control.paths import get_path
 from robofish_mj.outputs import write_atomic
-from robofish_mj.swim import FishState
+from robofish_mj.plant import FishState
 
 STRIP_TIMES_S = (6.0, 20.0, 34.0, 48.0)
 
