@@ -10,7 +10,7 @@ amplitude scale 2 ("fast") and the CCW turn. Each is compared with the same swim
   and BADQACC always reset the state and its clock, which those checks see) and no warning
   text from MuJoCo's C code on stderr (e.g. the constraint solver's "Linesearch objective is
   not convex"). The largest step found is stepped again (unless ``--no-confirm``) through
-  ``robofish_mj.openloop.simulate`` (``mj_step`` one at a time, which fails on any counted MuJoCo
+  ``robofish_mj.openloop.OpenLoop`` (``mj_step`` one at a time, which fails on any counted MuJoCo
   warning) and must give the same summary.
 * accurate: surge speed within ``--speed-tol`` (2 %) and head yaw amplitude within
   ``--yaw-tol`` (10 %) of the reference (Trajectory.summary: second half, whole tail beats).
@@ -139,7 +139,9 @@ def confirm(integrator: str, timestep_s: float, duration_s: float, reference: di
         p = probe_params(integrator, timestep_s, amplitude_scale=scale)
         try:
             with mujoco_text_warnings() as warned:
-                s = openloop.simulate(p, gait=gait, duration=duration_s, record_every=record_every(timestep_s)).summary()
+                # a driver that takes no frames: simulate steps the OpenLoop one mj_step at a time
+                s = openloop.simulate(p, gait=gait, duration=duration_s, record_every=record_every(timestep_s),
+                                      driver=lambda run: None).summary()
             if warned:
                 raise plant.DivergenceError("; ".join(warned))
             row = {"stable": True, "error": None}

@@ -231,10 +231,12 @@ class ClosedLoop:
                             i = i_new
                             continue
                     cmd = self.step_control(d)  # samples the autopilot when due; tail and ballast ctrl
-                    plant.step()  # checks: a reset state at once, the full check every CHECK_EVERY steps
+                    plant.step()  # checks a reset state at once
                     i += 1
-                    if progress is not None and i % CHECK_EVERY == 0:
-                        progress(d.time - self._t_offset)
+                    if i % CHECK_EVERY == 0:  # the full check, on the run's own step count
+                        plant.check()
+                        if progress is not None:
+                            progress(d.time - self._t_offset)
                     if i % record_every == 0:
                         record(cmd)
                 counter["i"] = i
@@ -324,7 +326,6 @@ class _CompiledStretch:
         self.gains = np.array([[float(x) for x in getattr(loop.config, name).core_args] for name in
                                ("speed", "yaw", "pitch", "roll")])
         self.fns = nl.functions()
-        self.tblock = (np.arange(nb) + 1) * loop._dt
         self.drive_args = loop.drive.core_args
         # load (or compile) the kernel now, in the set-up: a call with no samples
         nl.run_samples(m._address, loop.data._address, self.fns, self.prm.copy(), self.gains,

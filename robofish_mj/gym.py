@@ -331,6 +331,10 @@ class RobofishVectorEnv(VectorEnv):
     """
 
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None, **kwargs) -> None:
+        for gone in ("nthread", "batch"):
+            if gone in kwargs:
+                raise ValueError(f"RobofishVectorEnv has no {gone!r} option any more: its fish are stepped one "
+                                 f"after another (a batch path measured no faster); drop {gone}=")
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         if max_episode_steps is not None and (not isinstance(max_episode_steps, int) or max_episode_steps < 1):

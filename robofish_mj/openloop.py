@@ -25,8 +25,8 @@ trajectory is rebuilt from it sample by sample with the readers of
 before it (fin thrust, actuator power, site and body poses and velocities),
 then qpos/qvel/time of the state after it. So positions and velocities lag
 time and joint angles by one step, in both paths. Memory: nbatch x CHUNK_STEPS x (nstate + nu) x 8 bytes for a chunk's
-states and controls (37 doubles a step for this model: 20 fish, 10 000 steps = 59 MB), plus the
-recorded samples.
+states and controls (26 + 8 = 34 doubles a step for this model: 20 fish, 10 000 steps = 54 MB),
+plus the recorded samples.
 
 Cost of transport (dimensionless): CoT = P / (m g U), P the mean over the
 summary window of the net mechanical power of the tail actuators,
@@ -50,7 +50,8 @@ from . import hydro
 from . import model as fishmodel
 from . import taildrive
 from .params import DEFAULT, FishParams, check_range
-from .plant import DivergenceError, FishState, Plant
+from .plant import MAX_QVEL, DivergenceError, FishState, Plant
+from .plant import warning_names as plant_warnings
 from .trajectory import Trajectory
 
 __all__ = [
@@ -70,10 +71,12 @@ __all__ = [
     "FAILED_KEYS",
     "batch_inputs",
     "CHUNK_STEPS",
+    "PROGRESS_STEPS",
 ]
 
 GAITS = gaits.PATTERNS + tuple(gaits.SHAPED) + gaits.SCHEDULES
-CHUNK_STEPS = 10_000  # physics steps per rollout call of simulate_batch (memory and progress granularity)
+CHUNK_STEPS = 10_000  # physics steps per rollout call of simulate_batch (bounds the memory of its states)
+PROGRESS_STEPS = 1000  # physics steps per rollout call when progress is reported
 
 
 def tail_controls(t, params: FishParams, pattern: str, *, amplitude_scale: float = 1.0, bias: float | None = None):
@@ -259,6 +262,10 @@ class _Recorder:
         return self.record.trajectory(limiter=run.hydro.limiter_active_fraction(), wall_s=wall)
 
 
+def _no_driver(run: OpenLoop) -> None:
+    """A driver that takes no frames: simulate then steps the whole OpenLoop itself."""
+
+
 def simulate(
     params: FishParams | None = None,
     *,
@@ -289,12 +296,22 @@ def simulate(
         ValueError: unknown gait or bad duration.
         DivergenceError: if the state blows up.
     """
-    if not (isinstance(record_every, int) and record_every >= 1):
+    if isinstance(record_every, bool) or not (isinstance(record_every, (int, np.integer)) and record_every >= 1):
         raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
-    if driver is None:
+    record_every = int(record_every)
+    if params is not None and not isinstance(params, FishParams):
+        raise ValueError(f"params must be robofish_mj.params.FishParams (one fish; simulate_batch takes many), "
+                         f"got {type(params).__name__}")
+    # RK4: the stepped path reads the derived quantities of the last Runge-Kutta stage, the rollout
+    # reader those of the state (up to 0.3 % apart in the summaries), so RK4 keeps the stepped path.
+    if driver is None and (params or DEFAULT).integrator != "RK4":
         run = simulate_batch(params, gaits=gait, duration=duration, nthread=1, record_every=record_every,
-                             native=native, progress=progress)[0]
-        return run.trajectory
+                             native=native, progress=progress, errors="record")[0]
+        if run.error is None:
+            return run.trajectory
+        driver = _no_driver  # it diverged: the stepped swim raises with the step's time and MuJoCo's cause
+    elif driver is None:
+        driver = _no_driver
     run = OpenLoop(params, gait=gait, duration=duration, native=native)
     rec = _Recorder(run, record_every, progress)
     wall0 = time.perf_counter()
@@ -319,7 +336,7 @@ class FishRun:
 
     Attributes:
         params: its FishParams.
-        gait: gait name (swim.GAITS).
+        gait: gait name (GAITS).
         amplitude_scale: multiplies the gait's joint amplitudes (-).
         trajectory: the NED trajectory (None if it diverged and errors="record").
         summary: ``Trajectory.summary()`` plus "mean_power_W" (net tail-actuator
@@ -373,7 +390,7 @@ def _broadcast(name: str, value, n: int) -> list:
 
 
 def batch_inputs(params, gaits, amplitude_scales, duration, record_every, errors) -> tuple[list, list, list, float]:
-    """Check and broadcast :func:`simulate`'s inputs (shared by every batch backend).
+    """Check and broadcast :func:`simulate_batch`'s inputs (shared by every batch backend).
 
     Returns:
         (params, gaits, amplitude_scales, duration): three lists of the batch size and the duration (s).
@@ -434,7 +451,8 @@ def simulate_batch(
         native: as for ``hydro.installed`` (None = native if numba is importable).
         errors: "raise" (DivergenceError on the first fish that blows up) or
             "record" (that fish gets ``error`` set and NaN summaries).
-        progress: called with the simulated time (s) after each chunk of CHUNK_STEPS steps.
+        progress: called with the simulated time (s) every PROGRESS_STEPS steps (the rollout then runs
+            in chunks of that many steps).
 
     The rollout runs in chunks of CHUNK_STEPS steps, each from the states the last one
     ended in, and each chunk is read out before the next, so memory stays bounded by one
@@ -487,8 +505,9 @@ def simulate_batch(
         failed: dict = {}
         wall_roll = 0.0
         prev = init.copy()
-        for c0 in range(0, nstep, CHUNK_STEPS):
-            n = min(CHUNK_STEPS, nstep - c0)
+        chunk = CHUNK_STEPS if progress is None else PROGRESS_STEPS
+        for c0 in range(0, nstep, chunk):
+            n = min(chunk, nstep - c0)
             ctrl = np.stack([control_rows(models[key][0], models[key][1], g, n, amplitude_scale=a, first=c0)
                              for key, g, a in zip(keys, glist, alist)])
             before = {key: h.last[11:13].copy() for key, h in hyd.items()}
@@ -498,10 +517,14 @@ def simulate_batch(
             for key, h in hyd.items():
                 h.check()
                 counts[key] += h.last[11:13] - before[key]
+            warned = [plant_warnings(dd) for dd in datas] if nbatch == 1 else []
             for i, key in enumerate(keys):
                 if i in failed:
                     continue
                 try:
+                    if warned and warned[0]:  # one fish on one data: its warnings are this fish's
+                        raise DivergenceError(f"simulation diverged between t = {c0 * m0.opt.timestep:.3f} and "
+                                              f"{(c0 + n) * m0.opt.timestep:.3f} s: MuJoCo warned {', '.join(warned[0])}")
                     _check_states(state[i], models[key][0], c0)
                     readers[i].add(state[i], ctrl[i], c0, prev[i])
                 except DivergenceError as exc:
@@ -536,25 +559,26 @@ def _hashable(p) -> bool:
 
 
 def _check_states(states: np.ndarray, m, first: int = 0) -> None:
-    """DivergenceError if a rollout state (n, nstate) of steps first+1 .. first+n is non-finite, huge,
-    or MuJoCo reset it (time went back)."""
+    """DivergenceError ("simulation diverged at t = T s: CAUSE", T the step's time) if a rollout state
+    (n, nstate) of steps first+1 .. first+n is non-finite, huge, or MuJoCo reset it (time went back)."""
     nq, nv = m.nq, m.nv
+    dt = m.opt.timestep
     t = states[:, 0]
+    expected = (np.arange(states.shape[0]) + first + 1) * dt
     bad = ~np.all(np.isfinite(states), axis=1)
     if bad.any():
         k = int(np.argmax(bad))
-        raise DivergenceError(f"simulation diverged at step {first + k + 1}: state is NaN/inf")
+        raise DivergenceError(f"simulation diverged at t = {expected[k]:.3f} s: state is NaN/inf")
     qvel = states[:, 1 + nq:1 + nq + nv]
-    big = np.max(np.abs(qvel), axis=1) > 1e3
+    big = np.max(np.abs(qvel), axis=1) > MAX_QVEL
     if big.any():
         k = int(np.argmax(big))
-        raise DivergenceError(f"simulation diverged at t = {t[k]:.3f} s: |qvel| = {np.max(np.abs(qvel[k])):.3g}")
-    expected = (np.arange(states.shape[0]) + first + 1) * m.opt.timestep
-    off = np.abs(t - expected) > 0.5 * m.opt.timestep
+        raise DivergenceError(f"simulation diverged at t = {expected[k]:.3f} s: |qvel| = "
+                              f"{np.max(np.abs(qvel[k])):.3g} > {MAX_QVEL:g}")
+    off = np.abs(t - expected) > 0.5 * dt
     if off.any():
         k = int(np.argmax(off))
-        raise DivergenceError(f"simulation diverged at step {first + k + 1}: MuJoCo reset the state "
-                              f"(time {t[k]:.3f} s)")
+        raise DivergenceError(f"simulation diverged at t = {expected[k]:.3f} s: MuJoCo reset the state")
 
 
 class _Samples:

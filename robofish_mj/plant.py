@@ -281,6 +281,7 @@ class Plant:
 
     def __exit__(self, *exc) -> None:
         ctx, self._ctx = self._ctx, None
+        self.hydro = None
         ctx.__exit__(*exc)
 
     def place(self, position_ned=(0.0, 0.0, 0.0), yaw: float = 0.0, pitch: float = 0.0, *,

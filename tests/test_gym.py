@@ -341,6 +341,9 @@ def test_vector_env_api():
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="num_envs"):
             rgym.RobofishVectorEnv(bad, task="swim")
+    for gone in ({"nthread": 2}, {"batch": False}):
+        with pytest.raises(ValueError, match="no '(nthread|batch)' option any more"):
+            rgym.RobofishVectorEnv(1, task="swim", **gone)
 
 
 def test_autopilot_action_reproduces_the_dm_policy():

@@ -120,9 +120,9 @@ def test_bad_arguments():
 
 def test_batch_of_one_equals_the_stepped_swim_across_chunks(monkeypatch):
     """simulate (a batch of one through mujoco.rollout, here in chunks of 300 steps with progress after
-    each) gives the trajectory of OpenLoop stepping one mj_step at a time (a driver that does nothing)."""
+    each; without progress in chunks of CHUNK_STEPS) gives the trajectory of OpenLoop stepping one mj_step at a time (a driver that does nothing)."""
     stepped = openloop.simulate(DEFAULT, gait="ccw", duration=1.0, record_every=7, driver=lambda run: None)
-    monkeypatch.setattr(openloop, "CHUNK_STEPS", 300)
+    monkeypatch.setattr(openloop, "PROGRESS_STEPS", 300)  # with progress the rollout runs in these chunks
     seen = []
     rolled = openloop.simulate(DEFAULT, gait="ccw", duration=1.0, record_every=7, progress=seen.append)
     assert seen == pytest.approx([0.3, 0.6, 0.9, 1.0])
@@ -132,6 +132,9 @@ def test_batch_of_one_equals_the_stepped_swim_across_chunks(monkeypatch):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=key)
     assert rolled.extra["limiter_active_fraction"] == stepped.extra["limiter_active_fraction"] == 0.0
     assert abs(rolled.euler_ned[-1, 2]) > 0.05  # it turned: the comparison is not of a fish at rest
+    monkeypatch.setattr(openloop, "CHUNK_STEPS", 400)
+    plain = openloop.simulate(DEFAULT, gait="ccw", duration=1.0, record_every=7)
+    np.testing.assert_allclose(plain.position_ned, stepped.position_ned, rtol=0, atol=1e-12)
 
 
 def test_old_module_names_still_work_and_warn():
@@ -146,3 +149,17 @@ def test_old_module_names_still_work_and_warn():
         assert batch.open_loop_controls is openloop.control_rows
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         swim.nothing  # noqa: B018
+
+
+def test_a_diverging_swim_names_the_time_and_mujocos_cause(monkeypatch):
+    """NaN tail controls: the rollout's MuJoCo warning sends simulate to the stepped swim, which raises
+    with the step's time and the warning (the message ``robofish swim`` prints), not a batch's fish index."""
+    def nan_controls(params, gait, t, *, amplitude_scale=1.0):
+        t = np.asarray(t, dtype=float)
+        return np.full(t.shape + (3,), np.nan), np.zeros(t.shape + (3,))
+
+    monkeypatch.setattr(openloop, "open_loop_controls", nan_controls)
+    with pytest.raises(plant.DivergenceError, match=r"^simulation diverged at t = \d+\.\d{3} s: MuJoCo warning mjWARN_BADCTRL"):
+        openloop.simulate(DEFAULT, duration=1.5)
+    with pytest.raises(ValueError, match="simulate_batch takes many"):
+        openloop.simulate([DEFAULT, DEFAULT], duration=0.1)

@@ -1,12 +1,12 @@
-"""Native tail control for fast closed loops: ``mj_step(m, d, nstep)`` with per-step servo references.
+"""Per-step controls inside one MuJoCo call: ``mj_step(m, d, nstep)`` with a row of ctrl per step.
 
-The closed loop samples its autopilot every T_s = 10 physics steps, but the tail's
-servo references change every step (a 2.857 Hz sine). Written from Python every
-step they cost more than the physics. Here Python computes the references for a
-whole block of steps at once (the same ``swim.tail_controls``, vectorised: one
-implementation of the gait) and a numba ``cfunc`` installed as ``mjcb_control``
-copies row k into ``d.ctrl`` during step k of ``mj_step(m, d, nstep=n)``. Results
-equal the per-step Python loop (``tests/test_native.py`` checks it).
+The dm-control tasks act every 10 physics steps, but the tail's servo references change
+every step (the beat). Written from Python every step they cost more than the physics. The
+task plans the rows of a whole control step at once (``robofish_mj.taildrive``), and a numba
+``cfunc`` installed as ``mjcb_control`` copies row k into ``d.ctrl`` during step k of
+``mj_step(m, d, nstep=n)``: the env steps at 0.55x its physics with it, 0.41x without
+(``benchmarks/env_steps.py``). Results equal the per-step loop to the bit
+(``tests/test_tasks.py`` checks it).
 
 The callback acts only on the (model, data) pairs armed through :class:`BlockControl`
 and otherwise calls the control callback installed before it (a native one) or nothing.
