@@ -106,10 +106,10 @@ class AutopilotConfig:
     limits, u0 and the plant sign. Units of e / u per channel: speed m/s ->
     speed drive (-); yaw rad -> rad; pitch rad -> m; roll rad -> m.
 
-    The default yaw loop (omega_n 0.7 rad/s, zeta 0.45) is sized for Table 1's
-    step responses. For Eq. (23) path tracking it is too slow (see
-    ``lookahead_time``): use a yaw loop of ~3 rad/s or a 1-2 s look-ahead.
-    All gains are to be tuned on the MuJoCo plant.
+    The default yaw loop (omega_n 0.6 rad/s, zeta 0.7: :func:`yaw_gains`) is sized for Table 1's
+    step responses, calibrated on the MuJoCo plant. Path tracking uses its own
+    (``robofish_mj.control.tracking.track_config``: a 1 s look-ahead and a 1.6 rad/s,
+    zeta 0.5 yaw loop, calibrated on our own path family).
     """
 
     # v -> speed drive (-), [0, 2.5], u0 = 1 (the calibrated gait at its own frequency). D10.

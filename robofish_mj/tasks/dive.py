@@ -1,8 +1,8 @@
 """``dive``: reach pitch and roll targets with the ballast masses (Table 2, D16, D17).
 
 From rest at the origin heading north (plus noise). The autopilot's reference
-run cruises slowly (0.1 m/s, ``experiments.TILT_STEP_SPEED``): at hover the
-pitch pendulum is almost undamped. Reward: the product of two tolerances, 1
+run cruises slowly (0.1 m/s; Table 2's runs in ``experiments`` swim at
+``TILT_STEP_SPEED``, 0.2 m/s): at hover the pitch pendulum is almost undamped. Reward: the product of two tolerances, 1
 while pitch and roll are both within +-2 deg of their targets. A target left
 out (``pitch`` / ``roll`` None, the default) is drawn every episode from the
 task's random state, uniform in +-``RANDOM_TILT`` (20 deg, Table 2's largest).
@@ -24,7 +24,7 @@ __all__ = ["Dive", "dive", "DEFAULT_PITCH", "DEFAULT_ROLL", "RANDOM_TILT", "TIME
 DEFAULT_PITCH = math.radians(-15.0)  # rad, NED: negative = nose down (Table 2's pitch step)
 DEFAULT_ROLL = math.radians(10.0)  # rad, positive = starboard down
 RANDOM_TILT = math.radians(20.0)  # rad, random targets are uniform in +-RANDOM_TILT (Table 2: roll 20 deg)
-CRUISE_SPEED = 0.1  # m/s, slow swim while tilting (experiments.TILT_STEP_SPEED)
+CRUISE_SPEED = 0.1  # m/s, slow swim while tilting (slower than experiments.TILT_STEP_SPEED, 0.2 m/s)
 TILT_LIMIT = math.radians(45.0)  # rad, largest target
 TIME_LIMIT = 40.0  # s
 TILT_BOUND = math.radians(2.0)  # rad, full-reward half-band
