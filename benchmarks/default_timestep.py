@@ -37,16 +37,14 @@ import time
 from contextlib import contextmanager
 from datetime import datetime, timezone
 
-import numpy as np
-
 from robofish_mj import experiments, openloop, params as fishparams
-from robofish_mj import model as fishmodel
-from robofish_mj.commands.bench import machine
-from robofish_mj.outputs import check_output_path, write_atomic
+from robofish_mj.commands.bench import _rollout_rate, _rollout_setup, machine
+from robofish_mj.outputs import write_atomic
 from robofish_mj.params import DEFAULT, FishParams
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from timestep_limits import finite, git_head  # noqa: E402
+from timestep_limits import (add_output_args, finite, git_head, output_path, parse_dts_ms,  # noqa: E402
+                             parse_integrators)
 
 INTEGRATORS = ("implicitfast", "implicit")
 TABLE1_SPEEDS = (0.1, 0.2, 0.3, 0.4)  # m/s, each from the set point before it (experiments.TABLE1_SPEED_CHAIN)
@@ -149,24 +147,9 @@ def grade(row: dict, ref: dict, tol: float) -> dict:
 
 def bare_stepper(nstep: int):
     """A function timing one run of bare MuJoCo, returning simulated s per wall s: the default fish at implicitfast, 1 ms, no callback, one thread."""
-    import mujoco
-    from mujoco import rollout
-
     p = DEFAULT.replace(integrator="implicitfast", timestep=0.001)
-    m = fishmodel.load(p)
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.zeros(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, d, state, spec)
-    ctrl = openloop.control_rows(m, p, "forward", nstep)
-
-    def once() -> float:
-        t0 = time.perf_counter()
-        rollout.rollout(m, d, state, ctrl)
-        return nstep * p.timestep / (time.perf_counter() - t0)
-
-    return once
+    m, _, state, ctrl = _rollout_setup(p, nstep=nstep)
+    return lambda: _rollout_rate(m, state, ctrl, repeats=1) * p.timestep
 
 
 def timing(integrator: str, dts_ms: list, repeats: int) -> dict:
@@ -252,18 +235,11 @@ def main() -> None:
     ap.add_argument("--skip-accuracy", action="store_true", help="timing only")
     ap.add_argument("--load", metavar="FILE.json", nargs="+",
                     help="run nothing: merge saved results (runs and timing per integrator), regrade, print")
-    ap.add_argument("--json", action="store_true", help="print the results as JSON")
-    ap.add_argument("--save", metavar="FILE.json", help="also write the results as JSON to this file")
-    ap.add_argument("--force", action="store_true", help="let --save replace an existing file")
+    add_output_args(ap)
     a = ap.parse_args()
-    save = None
-    if a.save is not None:
-        try:
-            save = check_output_path(a.save, force=a.force, suffixes=(".json",), option="--save")
-        except (ValueError, PermissionError) as exc:
-            ap.error(str(exc))
-    integrators = [s.strip() for s in a.integrators.split(",") if s.strip()]
-    dts = sorted({float(s) for s in a.dts_ms.split(",") if s.strip()})
+    save = output_path(ap, a)
+    integrators = parse_integrators(ap, a.integrators, INTEGRATORS)
+    dts = parse_dts_ms(ap, a.dts_ms)
     for dt in dts + [a.ref_ms]:
         try:
             steps_per(SAMPLE_S, dt)

@@ -20,39 +20,26 @@ import argparse
 import json
 import time
 
-import mujoco
-import numpy as np
-from mujoco import rollout
-
-from robofish_mj import model as fishmodel
+from robofish_mj.commands.bench import _rollout_rate, _rollout_setup  # the same bare rollout as robofish bench
 from robofish_mj.params import DEFAULT
 
 try:  # this tree
     from robofish_mj import experiments as _runs
     from robofish_mj import openloop as _open
 
-    _swim, _batch, _rows = _open.simulate, _open.simulate_batch, _open.control_rows
+    _swim, _batch = _open.simulate, _open.simulate_batch
 except ImportError:  # older trees
     from robofish_mj import batch as _oldbatch
     from robofish_mj import closedloop as _runs  # type: ignore[no-redef]
     from robofish_mj import swim as _oldswim
 
-    _swim, _batch, _rows = _oldswim.simulate, _oldbatch.simulate, _oldbatch.open_loop_controls
+    _swim, _batch = _oldswim.simulate, _oldbatch.simulate
 
 
 def bare_rate(duration_s: float) -> float:
     """Simulated s per wall s of bare MuJoCo (rollout, no callback) swimming the forward gait."""
-    m = fishmodel.load(DEFAULT)
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    init = np.zeros((1, mujoco.mj_stateSize(m, spec)))
-    mujoco.mj_getState(m, d, init[0], spec)
-    nstep = int(round(duration_s / m.opt.timestep))
-    ctrl = _rows(m, DEFAULT, "forward", nstep)[None]
-    t0 = time.perf_counter()
-    rollout.rollout(m, d, init, ctrl)
-    return duration_s / (time.perf_counter() - t0)
+    m, p, state, ctrl = _rollout_setup(DEFAULT, nstep=int(round(duration_s / DEFAULT.timestep)))
+    return _rollout_rate(m, state, ctrl, repeats=1) * p.timestep
 
 
 def swim_rate(duration_s: float) -> float:

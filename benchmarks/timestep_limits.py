@@ -257,6 +257,40 @@ def fmt_table(out: dict) -> str:
     return "\n".join(lines)
 
 
+def add_output_args(ap: argparse.ArgumentParser) -> None:
+    """--json, --save FILE.json and --force, as the time-step benchmarks take them."""
+    ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument("--save", metavar="FILE.json", help="also write the results as JSON to this file")
+    ap.add_argument("--force", action="store_true", help="let --save replace an existing file")
+
+
+def output_path(ap: argparse.ArgumentParser, a) -> str | None:
+    """The checked --save path (None without --save); a bad one is the parser's one-line error."""
+    if a.save is None:
+        return None
+    try:
+        return check_output_path(a.save, force=a.force, suffixes=(".json",), option="--save")
+    except (ValueError, PermissionError) as exc:
+        ap.error(str(exc))
+
+
+def parse_integrators(ap: argparse.ArgumentParser, text: str, allowed) -> list[str]:
+    """--integrators' comma-separated names, each one of ``allowed``."""
+    integrators = [s.strip() for s in text.split(",") if s.strip()]
+    for integ in integrators:
+        if integ not in allowed:
+            ap.error(f"--integrators: unknown integrator {integ!r}; allowed: {', '.join(allowed)}")
+    return integrators
+
+
+def parse_dts_ms(ap: argparse.ArgumentParser, text: str) -> list[float]:
+    """--dts-ms' comma-separated steps (ms), sorted, without repeats."""
+    try:
+        return sorted({float(s) for s in text.split(",") if s.strip()})
+    except ValueError:
+        ap.error(f"--dts-ms must be numbers in ms separated by commas, got {text!r}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--integrators", default=",".join(INTEGRATORS), help="comma-separated (default: all four)")
@@ -269,24 +303,11 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1, help="integrators swept in parallel processes (default 1)")
     ap.add_argument("--no-confirm", dest="confirm", action="store_false",
                     help="skip the per-step rerun (MuJoCo warnings) at the largest step found")
-    ap.add_argument("--json", action="store_true", help="print the results as JSON")
-    ap.add_argument("--save", metavar="FILE.json", help="also write the results as JSON to this file")
-    ap.add_argument("--force", action="store_true", help="let --save replace an existing file")
+    add_output_args(ap)
     a = ap.parse_args()
-    save = None
-    if a.save is not None:
-        try:
-            save = check_output_path(a.save, force=a.force, suffixes=(".json",), option="--save")
-        except (ValueError, PermissionError) as exc:
-            ap.error(str(exc))
-    integrators = [s.strip() for s in a.integrators.split(",") if s.strip()]
-    for integ in integrators:
-        if integ not in INTEGRATORS:
-            ap.error(f"--integrators: unknown integrator {integ!r}; allowed: {', '.join(INTEGRATORS)}")
-    try:
-        dts = sorted({float(s) for s in a.dts_ms.split(",") if s.strip()})
-    except ValueError:
-        ap.error(f"--dts-ms must be numbers in ms separated by commas, got {a.dts_ms!r}")
+    save = output_path(ap, a)
+    integrators = parse_integrators(ap, a.integrators, INTEGRATORS)
+    dts = parse_dts_ms(ap, a.dts_ms)
     if not dts or min(dts) <= a.ref_ms or a.ref_ms <= 0 or max(dts) > 50:
         ap.error(f"--dts-ms must lie in ({a.ref_ms:g}, 50] ms, above --ref-ms > 0; got {a.dts_ms!r}")
     if a.jobs < 1 or a.threads < 1:
