@@ -212,8 +212,8 @@ class ClosedLoop:
                 while i < nstep and d.time - self._t_offset < t_target - 0.5 * self._dt:
                     t = d.time - self._t_offset
                     if compiled is not None and t >= self._next_sample - 1e-9:
-                        # whole samples up to the next full check, the run's end or t_target
-                        room = min(nstep, (i // CHECK_EVERY + 1) * CHECK_EVERY) - i
+                        # whole samples up to the plant's next full check, the run's end or t_target
+                        room = min(nstep - i, plant.steps_to_check)
                         if t_target < math.inf:
                             room = min(room, int(math.floor((t_target - t) / self._dt + 0.5)))
                         nsample = room // nb
@@ -224,19 +224,16 @@ class ClosedLoop:
                                 rec[key][k:k + len(rows)] = rows[key].reshape(rec[key][k:k + len(rows)].shape)
                             counter["k"] = k + len(rows)
                             i_new = i + nsample * nb
-                            if i_new // CHECK_EVERY > i // CHECK_EVERY:
-                                plant.check()
-                                if progress is not None:
-                                    progress(d.time - self._t_offset)
+                            plant.took(nsample * nb)  # the compiled loop stepped the plant's data
+                            if progress is not None and i_new // CHECK_EVERY > i // CHECK_EVERY:
+                                progress(d.time - self._t_offset)
                             i = i_new
                             continue
                     cmd = self.step_control(d)  # samples the autopilot when due; tail and ballast ctrl
-                    plant.step()  # checks a reset state at once
+                    plant.step()  # a reset state at once, the full check every CHECK_EVERY steps
                     i += 1
-                    if i % CHECK_EVERY == 0:  # the full check, on the run's own step count
-                        plant.check()
-                        if progress is not None:
-                            progress(d.time - self._t_offset)
+                    if progress is not None and i % CHECK_EVERY == 0:
+                        progress(d.time - self._t_offset)
                     if i % record_every == 0:
                         record(cmd)
                 counter["i"] = i

@@ -311,6 +311,16 @@ class Plant:
         if h is not None and h.error is not None:
             h.check()
         check_advanced(d, t_end, self.dt)
+        self.took(nstep)
+
+    @property
+    def steps_to_check(self) -> int:
+        """Steps that may still be taken before the next full check is due (>= 1)."""
+        return max(1, CHECK_EVERY - self._steps)
+
+    def took(self, nstep: int) -> None:
+        """Count ``nstep`` steps taken on this plant's data (by :meth:`step`, or by compiled code that
+        steps it directly) and run the full check when CHECK_EVERY steps have passed since the last."""
         self._steps += nstep
         if self._steps >= CHECK_EVERY:
             self.check()
