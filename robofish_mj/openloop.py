@@ -517,14 +517,14 @@ def simulate_batch(
             for key, h in hyd.items():
                 h.check()
                 counts[key] += h.last[11:13] - before[key]
-            warned = [plant_warnings(dd) for dd in datas] if nbatch == 1 else []
+            warned = plant_warnings(datas[0]) if nbatch == 1 else []  # one fish, one data: its warnings
             for i, key in enumerate(keys):
                 if i in failed:
                     continue
                 try:
-                    if warned and warned[0]:  # one fish on one data: its warnings are this fish's
+                    if warned:
                         raise DivergenceError(f"simulation diverged between t = {c0 * m0.opt.timestep:.3f} and "
-                                              f"{(c0 + n) * m0.opt.timestep:.3f} s: MuJoCo warned {', '.join(warned[0])}")
+                                              f"{(c0 + n) * m0.opt.timestep:.3f} s: MuJoCo warned {', '.join(warned)}")
                     _check_states(state[i], models[key][0], c0)
                     readers[i].add(state[i], ctrl[i], c0, prev[i])
                 except DivergenceError as exc:
