@@ -104,7 +104,7 @@ def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, aut
             ap = _load(name, seconds, legacy)
             try:
                 out = tasks.run(ap, tasks.autopilot_policy(ap))
-                r["autopilot"] = out["wall_time_s"] * nsteps / (len(out["time"]) - 1)
+                r["autopilot"] = out.wall_time_s * nsteps / (len(out.t) - 1)
             finally:
                 ap.close()
         rounds.append(r)

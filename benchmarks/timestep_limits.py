@@ -139,9 +139,9 @@ def confirm(integrator: str, timestep_s: float, duration_s: float, reference: di
         p = probe_params(integrator, timestep_s, amplitude_scale=scale)
         try:
             with mujoco_text_warnings() as warned:
-                # a driver that takes no frames: simulate steps the OpenLoop one mj_step at a time
+                # simulate steps the OpenLoop one mj_step at a time
                 s = openloop.simulate(p, gait=gait, duration=duration_s, record_every=record_every(timestep_s),
-                                      driver=lambda run: None).summary()
+                                      stepped=True).summary()
             if warned:
                 raise plant.DivergenceError("; ".join(warned))
             row = {"stable": True, "error": None}

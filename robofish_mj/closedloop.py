@@ -17,7 +17,7 @@ from __future__ import annotations
 import ctypes
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Callable
 
 import numpy as np
@@ -143,114 +143,99 @@ class ClosedLoop:
         d.ctrl[self._ballast_ids] = (cmd.ballast_x_m, cmd.ballast_y_m)
 
     def run(self, duration: float, *, record_every: int = 10, progress: Callable[[float], None] | None = None,
-            reference: Callable[[float], np.ndarray] | None = None,
-            driver: Callable[["_Stepper"], None] | None = None, native: bool | None = None) -> dict:
-        """Step ``duration`` seconds with the hydrodynamics installed; return recorded arrays.
+            native: bool = True) -> Trajectory:
+        """Step ``duration`` seconds with the hydrodynamics installed and record every ``record_every`` steps.
 
         Args:
-            driver: ``driver(stepper)`` may step the run itself through
-                ``stepper.advance_to(t)`` (e.g. a video writer taking frames);
-                the rest of the run is stepped afterwards.
-            native: None (default) = the compiled loop where it applies, else the per-step Python
-                loop; True = require the compiled loop (ValueError saying why it cannot run);
-                False = the per-step Python loop (the reference). The compiled loop
-                (``robofish_mj.native.loop_kernel``) runs whole stretches of autopilot samples and physics
-                steps in machine code, the same laws compiled, with the same result to round-off
-                (tests/test_native.py). It needs numba and the native hydrodynamics, a sample time
-                of a whole number (> 1) of physics steps with ``record_every`` a multiple of it, an
-                integrator other than RK4 (RK4 calls the control callback at mid-step stages), no
-                Python ``mjcb_control`` and output limits within the gait's ranges. Set-point
-                callables (``Autopilot.hold``) are evaluated ahead, for up to 1 s of samples at a
-                time: they must be functions of t alone. A MuJoCo fatal error (``mju_error``; none
-                occurs on this model) inside a compiled stretch cannot become a Python exception
-                and ends the process.
+            native: True (default) = whole stretches of autopilot samples in the compiled loop
+                (``robofish_mj.native.loop_kernel``: the same laws in machine code, the same result to
+                round-off, tests/test_native.py) wherever it applies (:meth:`compiled_refusal` says why
+                not), else per step in Python; False = per step in Python (the reference).
 
-        Keys: t (n,), position (n, 3) NED m, euler (n, 3) rad (yaw unwrapped), u (n,) m/s,
-        command (n, 4), ballast (n, 2) m, joint_angles (n, 4) rad, drive (n, 2) = the tail-beat frequency (Hz)
-        and amplitude scale (-) the speed command was split into; plus wall_time_s (s of stepping,
-        after the set-up), setup_time_s (s to install the callbacks and load the compiled loop
-        before it: numba loads them from its cache, or compiles them the first time) and
-        limiter_active_fraction (-).
+        Returns:
+            A :class:`~robofish_mj.trajectory.Trajectory` (t from the reset, s; yaw unwrapped; ``qpos`` for
+            replay; ``frequency`` the median tail-beat frequency the speed command used). ``extra``:
+            command (n, 4) the autopilot's outputs, ballast (n, 2) m, drive (n, 2) = the tail-beat
+            frequency (Hz) and amplitude scale (-) the speed command was split into, compiled (bool),
+            setup_time_s (s to install the callbacks and load the compiled loop: numba loads it from
+            its cache or compiles it the first time; not in ``wall_time_s``) and limiter_active_fraction (-).
         """
-        import mujoco
-
-        if native not in (None, True, False):
-            raise ValueError(f"native must be None, True or False, got {native!r}")
+        if not isinstance(native, bool):
+            raise ValueError(f"native must be True or False, got {native!r}")
+        if isinstance(record_every, bool) or not (isinstance(record_every, (int, np.integer)) and record_every >= 1):
+            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
         m, d, plant = self.model, self.data, self.plant
         nstep = int(round(duration / self._dt))
         nrec = nstep // record_every + 1
-        rec = {k: np.zeros((nrec,) + shape) for k, shape in (
-            ("t", ()), ("position", (3,)), ("euler", (3,)), ("u", ()), ("command", (4,)), ("ballast", (2,)),
-            ("joint_angles", (4,)), ("drive", (2,)))}
+        rec = np.zeros(nrec, dtype=native_loop.RECORD)
+        nq = m.nq
+        if nq > native_loop.MAX_NQ:
+            raise ValueError(f"the closed loop records at most {native_loop.MAX_NQ} qpos entries; this model has {nq}")
         st = self.state
         wall0 = time.perf_counter()
-        counter = {"i": 0, "k": 0}
+        k = 0
 
-        def record(cmd):
-            k = counter["k"]
-            rec["t"][k] = d.time - self._t_offset
-            rec["position"][k] = st.position_ned(d)
-            rec["euler"][k] = st.euler_ned(d)
-            rec["u"][k] = st.velocity_body(d)[0]
-            rec["command"][k] = cmd.as_tuple()
-            rec["ballast"][k] = st.ballast(d)
-            rec["joint_angles"][k] = st.joint_angles(d)
-            rec["drive"][k] = self.drive.split(cmd.speed_drive, cmd.turn_bias_rad)
-            counter["k"] = k + 1
+        def record(cmd) -> None:
+            nonlocal k
+            r = rec[k]
+            r["t"] = d.time - self._t_offset
+            r["position"], r["euler"] = st.position_ned(d), st.euler_ned(d)
+            r["velocity"], r["joint_angles"] = st.velocity_body(d), st.joint_angles(d)
+            r["command"], r["ballast"] = cmd.as_tuple(), st.ballast(d)
+            r["drive"] = self.drive.split(cmd.speed_drive, cmd.turn_bias_rad)
+            r["tail_tip"], r["fin_thrust"] = st.tail_tip_ned(d), plant.hydro.last[6]
+            r["qpos"][:nq] = d.qpos
+            k += 1
 
         nb = int(round(self.config.sample_time / self._dt))  # physics steps per autopilot sample
         acts = self._servo_ids + self._motor_ids
         with plant:
-            why = None if native is False else self._compiled_refusal(nb, record_every, acts)
-            if native is True and why is not None:
-                raise ValueError(f"native=True cannot run here: the compiled loop needs {why}")
-            compiled = _CompiledStretch(self, nb, record_every, acts) if native is not False and why is None else None
+            why = self.compiled_refusal(record_every) if native else None
+            compiled = _CompiledStretch(self, nb, record_every, acts) if native and why is None else None
             setup = time.perf_counter() - wall0
-
-            def advance_to(t_target: float) -> None:
-                i = counter["i"]
-                while i < nstep and d.time - self._t_offset < t_target - 0.5 * self._dt:
-                    t = d.time - self._t_offset
-                    if compiled is not None and t >= self._next_sample - 1e-9:
-                        # whole samples up to the plant's next full check, the run's end or t_target
-                        room = min(nstep - i, plant.steps_to_check)
-                        if t_target < math.inf:
-                            room = min(room, int(math.floor((t_target - t) / self._dt + 0.5)))
-                        nsample = room // nb
-                        if nsample > 0:
-                            rows = compiled.run(i, nsample)
-                            k = counter["k"]
-                            for key in native_loop.RECORD.names:
-                                rec[key][k:k + len(rows)] = rows[key].reshape(rec[key][k:k + len(rows)].shape)
-                            counter["k"] = k + len(rows)
-                            i_new = i + nsample * nb
-                            plant.took(nsample * nb)  # the compiled loop stepped the plant's data
-                            if progress is not None and i_new // CHECK_EVERY > i // CHECK_EVERY:
-                                progress(d.time - self._t_offset)
-                            i = i_new
-                            continue
-                    cmd = self.step_control(d)  # samples the autopilot when due; tail and ballast ctrl
-                    plant.step()  # a reset state at once, the full check every CHECK_EVERY steps
-                    i += 1
-                    if progress is not None and i % CHECK_EVERY == 0:
-                        progress(d.time - self._t_offset)
-                    if i % record_every == 0:
-                        record(cmd)
-                counter["i"] = i
-
             record(self.autopilot.command)
-            if driver is not None:
-                driver(_Stepper(m, d, advance_to))
-            advance_to(math.inf)
+            i = 0
+            while i < nstep:
+                t = d.time - self._t_offset
+                if compiled is not None and t >= self._next_sample - 1e-9:
+                    # whole samples up to the plant's next full check or the run's end
+                    nsample = min(nstep - i, plant.steps_to_check) // nb
+                    if nsample > 0:
+                        rows = compiled.run(i, nsample)
+                        rec[k:k + len(rows)] = rows
+                        k += len(rows)
+                        plant.took(nsample * nb)  # the compiled loop stepped the plant's data
+                        i_new = i + nsample * nb
+                        if progress is not None and i_new // CHECK_EVERY > i // CHECK_EVERY:
+                            progress(d.time - self._t_offset)
+                        i = i_new
+                        continue
+                cmd = self.step_control(d)  # samples the autopilot when due; tail and ballast ctrl
+                plant.step()  # a reset state at once, the full check every CHECK_EVERY steps
+                i += 1
+                if progress is not None and i % CHECK_EVERY == 0:
+                    progress(d.time - self._t_offset)
+                if i % record_every == 0:
+                    record(cmd)
             plant.check()
             limiter = plant.hydro.limiter_active_fraction()
-        k = counter["k"]
-        out = {key: v[:k] for key, v in rec.items()}
-        out["euler"][:, 2] = np.unwrap(out["euler"][:, 2])
-        out["wall_time_s"] = time.perf_counter() - wall0 - setup
-        out["setup_time_s"] = setup
-        out["limiter_active_fraction"] = limiter
-        return out
+        rec = rec[:k]
+        euler = rec["euler"].copy()
+        euler[:, 2] = np.unwrap(euler[:, 2])
+        drive = rec["drive"].copy()
+        return Trajectory(
+            t=rec["t"].copy(), position_ned=rec["position"].copy(), euler_ned=euler, velocity_body=rec["velocity"].copy(),
+            joint_angles=rec["joint_angles"].copy(), fin_thrust=rec["fin_thrust"].copy(),
+            tail_tip_ned=rec["tail_tip"].copy(), frequency=float(np.median(drive[:, 0])),
+            wall_time_s=time.perf_counter() - wall0 - setup, model="mujoco", qpos=rec["qpos"][:, :nq].copy(),
+            extra={"command": rec["command"].copy(), "ballast": rec["ballast"].copy(), "drive": drive,
+                   "compiled": compiled is not None, "setup_time_s": setup, "limiter_active_fraction": limiter},
+            **fishmodel.snout_geometry(self.params))
+
+    def compiled_refusal(self, record_every: int = 10) -> str | None:
+        """Why :meth:`run` cannot use the compiled loop here (what it needs), or None if it can."""
+        return self._compiled_refusal(int(round(self.config.sample_time / self._dt)), record_every,
+                                      self._servo_ids + self._motor_ids)
 
     def _compiled_refusal(self, nb: int, record_every: int, acts: list) -> str | None:
         """Why the compiled loop cannot run this loop (what it needs), or None if it can."""
@@ -261,7 +246,8 @@ class ClosedLoop:
             return "no Python control callback (mjcb_control)"
         if not native_loop.available():
             return "numba"
-        if not self.plant.hydro.native:
+        h = self.plant.hydro  # None outside a run: then what the plant will install (numba is there)
+        if not (h.native if h is not None else self.plant.native):
             return "the native hydrodynamics callback"
         if nb <= 1 or abs(nb * self._dt - self.config.sample_time) > 1e-12 or record_every % nb:
             return "a sample time of a whole number (> 1) of physics steps and record_every a multiple of it"
@@ -273,19 +259,13 @@ class ClosedLoop:
             return "speed/yaw output limits within the gait's ranges"
         return None
 
-    def recoil(self, rec: dict, *, skip_s: float = 2.0) -> dict:
+    def recoil(self, traj: Trajectory, *, skip_s: float = 2.0) -> dict:
         """Head yaw, snout and surge-ripple amplitudes (:meth:`robofish_mj.trajectory.Trajectory.recoil`)
         of a record of :meth:`run`, after its first ``skip_s`` seconds, per beat of the median tail-beat
         frequency the speed command used there (the cycles the recoil is measured over)."""
-        n = rec["t"].size
-        vel = np.zeros((n, 6))
-        vel[:, 0] = rec["u"]
-        mask = rec["t"] >= rec["t"][0] + skip_s
-        f = float(np.median(rec["drive"][mask, 0])) if np.any(mask) else self.params.gait.frequency
-        traj = Trajectory(t=rec["t"], position_ned=rec["position"], euler_ned=rec["euler"], velocity_body=vel,
-                          joint_angles=rec["joint_angles"], fin_thrust=np.zeros(n), tail_tip_ned=np.zeros((n, 3)),
-                          frequency=f, **fishmodel.snout_geometry(self.params))
-        return {**traj.recoil(mask), "median_frequency_Hz": f}
+        mask = traj.t >= traj.t[0] + skip_s
+        f = float(np.median(traj.extra["drive"][mask, 0])) if np.any(mask) else self.params.gait.frequency
+        return {**replace(traj, frequency=f).recoil(mask), "median_frequency_Hz": f}
 
 
 def _drive_in_range(cfg: AutopilotConfig) -> bool:
@@ -315,6 +295,7 @@ class _CompiledStretch:
         p["time_offset_bytes"], p["qpos_offset"], p["ctrl_offset"] = offs["time"], offs["qpos"], offs["ctrl"]
         p["xmat_offset"], p["site_xpos_offset"] = offs["xmat"], offs["site_xpos"]
         p["head"], p["cb_site"], p["objtype"] = ids.head, ids.cb_site, int(mujoco.mjtObj.mjOBJ_SITE)
+        p["te_site"], p["nq"], p["last_addr"] = ids.fin_te, m.nq, loop.plant.hydro.last.ctypes.data
         p["steps_per_sample"], p["record_every"] = nb, record_every
         p["ballast_act"], p["ballast_qpos"], p["chain_qpos"] = loop._ballast_ids, ids.ballast_qpos, ids.chain_qpos
         p["nact"] = len(acts)
@@ -379,12 +360,3 @@ class _CompiledStretch:
         loop._phase = float(p["phase"])
         loop._next_sample = float(ts[-1]) + loop.config.sample_time
         return rec
-
-
-@dataclass(frozen=True)
-class _Stepper:
-    """What a ``driver`` of :meth:`ClosedLoop.run` gets: the model, the data and ``advance_to(t)``."""
-
-    model: object
-    data: object
-    advance_to: Callable[[float], None]

@@ -80,7 +80,7 @@ class Backend(Protocol):
 
 
 def evaluate(jobs: Sequence[Job], *, duration: float, record_every: int = 5, nthread: int | None = None,
-             native: bool | None = None, simulate: Callable | None = None) -> list[dict]:
+             native: bool = True, simulate: Callable | None = None) -> list[dict]:
     """Swim ``jobs`` in one batch (``openloop.simulate_batch``, errors recorded); one summary dict per job.
 
     A job whose params cannot be built into a model (``model.derive`` raises
@@ -141,7 +141,7 @@ class LocalBackend(_Closing):
 
     name = "local"
 
-    def __init__(self, *, threads: int | None = None, chunk: int = 64, native: bool | None = None):
+    def __init__(self, *, threads: int | None = None, chunk: int = 64, native: bool = True):
         if not (isinstance(chunk, int) and chunk >= 1):
             raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
         self.threads, self.chunk, self.native = threads, chunk, native
@@ -192,7 +192,7 @@ class RayBackend(_Closing):
 
     name = "ray"
 
-    def __init__(self, *, chunk: int | None = None, native: bool | None = None):
+    def __init__(self, *, chunk: int | None = None, native: bool = True):
         if chunk is not None and not (isinstance(chunk, int) and chunk >= 1):
             raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
         self._ray = ray = _import_ray()

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable
+from typing import Callable
 
 import numpy as np
 
@@ -44,10 +44,7 @@ from .control.paths import Path, get_path
 from .control.speed_map import speed_to_drive
 from .control.tracking import guidance_config
 from .params import DEFAULT, FishParams, check_range
-from .trajectory import moving_mean
-
-if TYPE_CHECKING:
-    from .closedloop import _Stepper
+from .trajectory import Trajectory, moving_mean
 
 __all__ = ["StepResult", "TrackResult", "run_step_test", "run_track", "STEP_CHANNELS", "beat_average", "beat_mean",
            "table1_initial_speed", "TABLE1_SPEED_CHAIN", "run_tilt_step", "TiltStepResult", "run_stairs",
@@ -133,7 +130,7 @@ class StepResult:
     wall_time_s: float
     reach_time_s: float | None = None
     warmup: dict = field(default_factory=dict)
-    record: dict = field(repr=False, default_factory=dict)
+    record: Trajectory | None = field(repr=False, default=None)  # the run from the step on (t from 0 s)
     physics: dict = field(default_factory=dict)  # closed_loop_physics(): recoil, limiter, joint range
 
     def summary(self) -> dict:
@@ -148,11 +145,11 @@ class StepResult:
         }
 
 
-def closed_loop_physics(loop: ClosedLoop, rec: dict) -> dict:
+def closed_loop_physics(loop: ClosedLoop, rec: Trajectory) -> dict:
     """What a closed-loop run did to the fish: the recoil amplitudes (:meth:`ClosedLoop.recoil`),
     the fin-force limiter's activity and the largest driven-joint angle (deg)."""
-    joints = rec["joint_angles"][:, :3]
-    return {**loop.recoil(rec), "limiter_active_fraction": rec["limiter_active_fraction"],
+    joints = rec.joint_angles[:, :3]
+    return {**loop.recoil(rec), "limiter_active_fraction": rec.extra["limiter_active_fraction"],
             "max_abs_joint_deg": float(np.degrees(np.max(np.abs(joints)))) if joints.size else math.nan}
 
 
@@ -163,22 +160,22 @@ def table1_initial_speed(value: float) -> float:
     return max(below) if below else 0.0
 
 
-def _step_result(loop: ClosedLoop, rec: dict, t_step: float, channel: str, value: float, initial: float, *,
+def _step_result(loop: ClosedLoop, rec: Trajectory, t_step: float, channel: str, value: float, initial: float, *,
                  averaged: bool, ideal_ballast: bool, warmup: dict) -> StepResult:
     """The step metrics of ``channel`` from a run's record whose set point stepped at ``t_step`` (s).
 
     The beat mean is taken over the whole run, so that it is centred at the step too; the result
     keeps the rows from the step on, with t from 0 s.
     """
-    t_all = rec["t"]
-    y_all = rec["u"] if channel == "speed" else np.degrees(
-        rec["euler"][:, {"roll": 0, "pitch": 1, "yaw": 2}[channel]])
-    avg_all = beat_mean(t_all, y_all, rec["drive"][:, 0])
+    t_all = rec.t
+    y_all = rec.velocity_body[:, 0] if channel == "speed" else np.degrees(
+        rec.euler_ned[:, {"roll": 0, "pitch": 1, "yaw": 2}[channel]])
+    avg_all = beat_mean(t_all, y_all, rec.extra["drive"][:, 0])
     keep = t_all >= t_step - 1e-9
     if t_step > 0.0:
-        rec = {k: (v[keep] if isinstance(v, np.ndarray) and v.shape[:1] == t_all.shape else v) for k, v in rec.items()}
-        rec["t"] = rec["t"] - t_step
-    t, y, y_avg = rec["t"], y_all[keep], avg_all[keep]
+        rec = rec.select(keep)
+        rec.t = rec.t - t_step
+    t, y, y_avg = rec.t, y_all[keep], avg_all[keep]
     step = value - initial
     sig = y_avg if averaged else y
     # 2 % of the step; for angles at least ANGLE_BAND_FLOOR_DEG.
@@ -201,13 +198,13 @@ def _step_result(loop: ClosedLoop, rec: dict, t_step: float, channel: str, value
         settling_signal="beat-averaged" if averaged else "raw",
         steady_state_error=metrics.steady_state_error(t, sig, setpoint=value, window=5.0),
         peak_deviation=metrics.peak_deviation(sig, setpoint=value), ideal_ballast=ideal_ballast,
-        sim_time_s=float(t[-1]), wall_time_s=rec["wall_time_s"], reach_time_s=reach, warmup=warmup, record=rec,
+        sim_time_s=float(t[-1]), wall_time_s=rec.wall_time_s, reach_time_s=reach, warmup=warmup, record=rec,
         physics=closed_loop_physics(loop, rec),
     )
 
 
 def _run_with_warmup(loop: ClosedLoop, setpoints: dict, before: dict, warmup_s: float, duration: float,
-                     record_every: int, progress: Callable[[float], None] | None) -> tuple[dict, dict]:
+                     record_every: int, progress: Callable[[float], None] | None) -> tuple[Trajectory, dict]:
     """Hold ``before`` (set points, SI) for ``warmup_s`` s under closed loop, then ``setpoints`` for
     ``duration`` s, in one run: the controllers' memory and command carry over the step.
 
@@ -225,14 +222,14 @@ def _run_with_warmup(loop: ClosedLoop, setpoints: dict, before: dict, warmup_s: 
     rec = loop.run(total, record_every=record_every, progress=cb)
     info: dict = {}
     if warmup_s > 0.0:
-        t, f = rec["t"], rec["drive"][:, 0]
+        t, f = rec.t, rec.extra["drive"][:, 0]
         last = (t >= warmup_s - 5.0) & (t < warmup_s - 1e-9)
-        u = beat_mean(t, rec["u"], f)[last]
-        att = [float(np.degrees(np.mean(beat_mean(t, rec["euler"][:, j], f)[last]))) for j in range(3)]
+        u = beat_mean(t, rec.velocity_body[:, 0], f)[last]
+        att = [float(np.degrees(np.mean(beat_mean(t, rec.euler_ned[:, j], f)[last]))) for j in range(3)]
         i_step = int(np.argmax(t >= warmup_s - 1e-9))
         info = {"warmup_s": warmup_s, "speed_mean_mps": float(np.mean(u)), "speed_span_mps": float(np.ptp(u)),
                 "roll_mean_deg": att[0], "pitch_mean_deg": att[1], "yaw_mean_deg": att[2],
-                "speed_drive": float(rec["command"][i_step, 0])}
+                "speed_drive": float(rec.extra["command"][i_step, 0])}
     return rec, info
 
 
@@ -409,12 +406,12 @@ def run_stairs(*, level_time: float = 2.0, roll_deg=STAIRS_ROLL_DEG, pitch_deg=S
     total = warmup_s + n * level_time
     cb = None if progress is None else (lambda t: progress(t * n * level_time / total))
     rec = loop.run(total, record_every=record_every, progress=cb)
-    keep = rec["t"] >= warmup_s - 1e-9
-    t = rec["t"][keep] - warmup_s
+    keep = rec.t >= warmup_s - 1e-9
+    t = rec.t[keep] - warmup_s
     out = {}
     ref = np.zeros((t.size, 2))
     for j, ch in enumerate(("roll", "pitch")):
-        y = np.degrees(beat_mean(rec["t"], rec["euler"][:, j], rec["drive"][:, 0]))[keep]
+        y = np.degrees(beat_mean(rec.t, rec.euler_ned[:, j], rec.extra["drive"][:, 0]))[keep]
         vals = [math.degrees(v) for v in levels[ch]]
         ref[:, j] = [vals[min(int(tt // level_time), n - 1)] for tt in t]
         rows = []
@@ -430,8 +427,8 @@ def run_stairs(*, level_time: float = 2.0, roll_deg=STAIRS_ROLL_DEG, pitch_deg=S
                 "settling_time_s": metrics.settling_time(ts, ys, setpoint=target, band_abs=band),
             })
         out[ch] = rows
-    return StairsResult(t=t, roll=np.degrees(rec["euler"][keep, 0]), pitch=np.degrees(rec["euler"][keep, 1]),
-                        reference=ref, levels=out, ideal_ballast=ideal_ballast, wall_time_s=rec["wall_time_s"])
+    return StairsResult(t=t, roll=np.degrees(rec.euler_ned[keep, 0]), pitch=np.degrees(rec.euler_ned[keep, 1]),
+                        reference=ref, levels=out, ideal_ballast=ideal_ballast, wall_time_s=rec.wall_time_s)
 
 
 @dataclass
@@ -461,6 +458,7 @@ class TrackResult:
     setup_time_s: float = 0.0  # s to install the callbacks and load the compiled loop before stepping
     physics: dict = field(default_factory=dict)  # closed_loop_physics(): recoil, limiter, joint range
     guidance: str = "ours"  # the guidance law (GUIDANCES), or "custom" for a config given to run_track
+    trajectory: Trajectory | None = None  # the run's whole record (ClosedLoop.run), what a video replays
 
     def summary(self) -> dict:
         return {**self.physics, "path": self.path.name, "guidance": self.guidance, "rmse_m": [float(v) for v in self.rmse_m], "rmse_3d_m": self.rmse_3d_m,
@@ -470,8 +468,7 @@ class TrackResult:
 
 def run_track(path, *, duration: float | None = None, params: FishParams | None = None,
               config: AutopilotConfig | None = None, guidance: str | None = None, ideal_ballast: bool = False,
-              record_every: int = 10, progress: Callable[[float], None] | None = None,
-              driver: Callable[[_Stepper], None] | None = None) -> TrackResult:
+              record_every: int = 10, progress: Callable[[float], None] | None = None) -> TrackResult:
     """Track ``path`` ("p1", "p2", a CSV file or a Path) with Eq. (23) guidance or our variant of it (D12, D13).
 
     ``guidance`` (:data:`~robofish_mj.control.tracking.GUIDANCES`) names the law,
@@ -499,14 +496,15 @@ def run_track(path, *, duration: float | None = None, params: FishParams | None 
     v0 = min(v0, loop.config.v_max)
     loop.reset(pth.position(0.0), yaw=head.yaw, pitch=head.pitch, speed=v0)
     loop.autopilot.follow(pth)
-    rec = loop.run(dur, record_every=record_every, progress=progress, driver=driver)
-    t = rec["t"]
+    rec = loop.run(dur, record_every=record_every, progress=progress)
+    t = rec.t
     ref = pth.position(t)
-    err = ref - rec["position"]
-    steps = np.linalg.norm(np.diff(rec["position"], axis=0), axis=1)
+    err = ref - rec.position_ned
+    steps = np.linalg.norm(np.diff(rec.position_ned, axis=0), axis=1)
     mean_speed = float(np.sum(steps) / max(t[-1] - t[0], 1e-12))
-    return TrackResult(path=pth, t=t, position=rec["position"], reference=ref, euler=rec["euler"], u=rec["u"],
-                       command=rec["command"], rmse_m=np.asarray(metrics.rmse(err)), rmse_3d_m=metrics.rmse_3d(err),
-                       mean_speed_mps=mean_speed, duration_s=dur, sim_time_s=float(t[-1]),
-                       wall_time_s=rec["wall_time_s"], joint_angles=rec["joint_angles"],
-                       setup_time_s=rec["setup_time_s"], physics=closed_loop_physics(loop, rec), guidance=guidance)
+    return TrackResult(path=pth, t=t, position=rec.position_ned, reference=ref, euler=rec.euler_ned,
+                       u=rec.velocity_body[:, 0], command=rec.extra["command"], rmse_m=np.asarray(metrics.rmse(err)),
+                       rmse_3d_m=metrics.rmse_3d(err), mean_speed_mps=mean_speed, duration_s=dur,
+                       sim_time_s=float(t[-1]), wall_time_s=rec.wall_time_s, joint_angles=rec.joint_angles,
+                       setup_time_s=rec.extra["setup_time_s"], physics=closed_loop_physics(loop, rec),
+                       guidance=guidance, trajectory=rec)

@@ -448,15 +448,12 @@ def active(model) -> "Hydro | None":
 
 
 def _want_native(native) -> bool:
-    """Resolve installed()'s ``native`` option: None = if numba imports, True = required, False = no."""
+    """Resolve installed()'s ``native`` option: True = the compiled callback if numba imports, False = no."""
     from . import native as nat
 
-    if native is None:
-        return nat.available()
-    if native:
-        nat.require()
-        return True
-    return False
+    if not isinstance(native, bool):
+        raise ValueError(f"native must be True (the compiled callback where numba imports) or False, got {native!r}")
+    return native and nat.available()
 
 
 def _refresh() -> None:
@@ -500,7 +497,7 @@ def _refresh() -> None:
 
 
 @contextmanager
-def installed(model, params=None, *, native=None):
+def installed(model, params=None, *, native: bool = True):
     """Install buoyancy + fin forces for ``model`` while the block runs.
 
     The callback adds to ``qfrc_passive`` (never overwrites), acts only on
@@ -511,21 +508,20 @@ def installed(model, params=None, *, native=None):
     Args:
         model: a compiled robofish MjModel (compile before installing).
         params: the FishParams it was built with (default DEFAULT).
-        native: None (default) = the numba-compiled callback of
-            ``robofish_mj.native`` if numba is importable, else the Python one;
-            False = the Python callback (the reference); True = require the native
-            one. Decided when the model is first installed; a nested install of
-            the same model reuses that choice. Both fill ``Hydro.last``.
+        native: True (default) = the numba-compiled callback of ``robofish_mj.native``
+            where numba imports, else the Python one; False = the Python callback (the
+            reference). ``Hydro.native`` says which runs. Decided when the model is first
+            installed; a nested install of the same model reuses that choice. Both fill
+            ``Hydro.last``.
 
     Yields:
         The :class:`Hydro` for the model (``last`` holds the fin read-out;
         ``native`` says which path runs).
 
     Raises:
-        ValueError: if the model is not a robofish model.
+        ValueError: if the model is not a robofish model, or ``native`` is not a bool.
         RuntimeError: if a Python callable (not a ctypes/native one) is
-            installed already: it cannot be chained from a native trampoline;
-            or if ``native=True`` and numba is missing.
+            installed already: it cannot be chained from a native trampoline.
     """
     import mujoco
 

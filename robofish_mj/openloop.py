@@ -4,9 +4,9 @@ A gait (robofish_mj.gait) drives the tail; the hydrodynamics are installed for t
 result is a :class:`robofish_mj.trajectory.Trajectory` in the paper's NED frames.
 
 * :func:`simulate` - one fish: a batch of one through :func:`simulate_batch` (``mujoco.rollout``),
-  or, with a ``driver`` (a video writer taking frames as the swim runs), stepped one physics
-  step at a time by :class:`OpenLoop` on the plant (``robofish_mj.plant``). The two give the
-  same trajectory to round-off (tests/test_openloop.py).
+  or (``stepped=True``, RK4, or to name a blow-up's time) stepped one physics step at a time by
+  :class:`OpenLoop` on the plant (``robofish_mj.plant``). The two give the same trajectory to
+  the bit (tests/test_openloop.py).
 * :func:`simulate_batch` - many fish at once, each with its own params, gait and amplitude scale;
   fish with equal params share one compiled model.
 
@@ -18,14 +18,17 @@ runs on one thread).
 
 Read-outs. ``mujoco.rollout`` returns the physics state after every step,
 ``state`` of shape (nbatch, nstep, nstate) with nstate =
-``mj_stateSize(m, mjSTATE_FULLPHYSICS)`` (time, qpos, qvel, act, ...). The NED
-trajectory is rebuilt from it sample by sample with the readers of
-:class:`robofish_mj.plant.FishState`, on an MjData put in the condition
-:class:`OpenLoop` reads after ``mj_step``: the step's forward pass at the state
-before it (fin thrust, actuator power, site and body poses and velocities),
-then qpos/qvel/time of the state after it. So positions and velocities lag
-time and joint angles by one step, in both paths. Memory: nbatch x CHUNK_STEPS x (nstate + nu) x 8 bytes for a chunk's
-states and controls (26 + 8 = 34 doubles a step for this model: 20 fish, 10 000 steps = 54 MB),
+``mj_stateSize(m, mjSTATE_FULLPHYSICS)`` (time, qpos, qvel, act, ...), and the
+sensor values of every step, ``sensordata`` (nbatch, nstep, nsensordata). A sample
+is what :class:`OpenLoop` reads after ``mj_step``: time and qpos of the state after
+the step, and the sensors of the step's forward pass at the state before it
+(:meth:`robofish_mj.plant.FishState.from_sensors`: pose, velocities and the fin's
+trailing edge in NED). So positions and velocities lag time and joint angles by one
+step, in both paths. Fin thrust (the callback's read-out) and actuator power are not
+sensors: they come from that forward pass, recomputed on an MjData set to the state
+before the step. Memory: nbatch x CHUNK_STEPS x (nstate + nsensordata + nu) x 8 bytes
+for a chunk's states, sensors and controls (26 + 16 + 8 = 50 doubles a step for this
+model: 20 fish, 10 000 steps = 80 MB),
 plus the recorded samples.
 
 Cost of transport (dimensionless): CoT = P / (m g U), P the mean over the
@@ -144,7 +147,7 @@ class OpenLoop:
     """
 
     def __init__(self, params: FishParams | None = None, *, gait: str = "forward", duration: float = 20.0,
-                 native: bool | None = None):
+                 native: bool = True):
         self.params = p = params or DEFAULT
         if gait not in GAITS:
             raise ValueError(f"gait must be one of {', '.join(GAITS)}; got {gait!r}")
@@ -198,7 +201,8 @@ class OpenLoop:
 
 
 class _Record:
-    """The recorded samples of one open-loop swim: NED read-outs, fin thrust and tail power per sample."""
+    """The recorded samples of one open-loop swim: time, qpos and the model's sensors (read out in NED
+    at the end, :meth:`robofish_mj.plant.FishState.from_sensors`), fin thrust and tail power per sample."""
 
     def __init__(self, model, params: FishParams, nsample: int) -> None:
         self.params, self.reader, self.k = params, FishState(model), 0
@@ -206,36 +210,31 @@ class _Record:
         self.acts = list(ids.servos) + list(ids.motors)
         n = nsample
         self.t, self.thrust, self.power = np.zeros(n), np.zeros(n), np.zeros(n)
-        self.pos, self.eul, self.tip = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-        self.vel, self.q, self.bal = np.zeros((n, 6)), np.zeros((n, 4)), np.zeros((n, 2))
+        self.qpos, self.sensors = np.zeros((n, model.nq)), np.zeros((n, model.nsensordata))
 
     def forces(self, k: int, data, hydro_last) -> None:
         """Sample k's fin thrust (N) and net tail-actuator power (W) from the step's forward pass."""
         self.thrust[k] = hydro_last[6]
         self.power[k] = float(np.dot(data.actuator_force[self.acts], data.actuator_velocity[self.acts]))
 
-    def state(self, k: int, data) -> None:
-        """Sample k's time and NED read-outs of ``data``."""
-        rd = self.reader
-        self.t[k] = data.time
-        self.pos[k] = rd.position_ned(data)
-        self.eul[k] = rd.euler_ned(data)
-        self.vel[k] = rd.velocity_body(data)
-        self.q[k] = rd.joint_angles(data)
-        self.tip[k] = rd.tail_tip_ned(data)
-        self.bal[k] = rd.ballast(data)
+    def state(self, k: int, t: float, qpos: np.ndarray, sensordata: np.ndarray) -> None:
+        """Sample k: the time (s), qpos and sensordata after a step (MjData's, or a rollout's)."""
+        self.t[k], self.qpos[k], self.sensors[k] = t, qpos, sensordata
         self.k = max(self.k, k + 1)
 
     def trajectory(self, *, limiter: float, wall_s: float = 0.0) -> Trajectory:
         """The samples taken so far as a Trajectory (yaw unwrapped); ``extra`` holds ballast, power_W and
         limiter_active_fraction (``limiter``)."""
-        k = self.k
-        self.eul[:k, 2] = np.unwrap(self.eul[:k, 2])
+        k, ids = self.k, self.reader.ids
+        s = self.reader.from_sensors(self.sensors[:k])
+        s.euler[:, 2] = np.unwrap(s.euler[:, 2])
+        qpos = self.qpos[:k]
         return Trajectory(
-            t=self.t[:k], position_ned=self.pos[:k], euler_ned=self.eul[:k], velocity_body=self.vel[:k],
-            joint_angles=self.q[:k], fin_thrust=self.thrust[:k], tail_tip_ned=self.tip[:k],
-            frequency=self.params.gait.frequency, wall_time_s=wall_s, model="mujoco",
-            extra={"ballast": self.bal[:k], "power_W": self.power[:k], "limiter_active_fraction": limiter},
+            t=self.t[:k], position_ned=s.position, euler_ned=s.euler, velocity_body=s.velocity,
+            joint_angles=qpos[:, list(ids.chain_qpos)], fin_thrust=self.thrust[:k], tail_tip_ned=s.tail_tip,
+            frequency=self.params.gait.frequency, wall_time_s=wall_s, model="mujoco", qpos=qpos,
+            extra={"ballast": qpos[:, list(ids.ballast_qpos)], "power_W": self.power[:k],
+                   "limiter_active_fraction": limiter},
             **fishmodel.snout_geometry(self.params),
         )
 
@@ -249,8 +248,9 @@ class _Recorder:
 
     def sample(self, run: OpenLoop) -> None:
         k = run.i // self.every
-        self.record.forces(k, run.data, run.hydro.last)
-        self.record.state(k, run.data)
+        d = run.data
+        self.record.forces(k, d, run.hydro.last)
+        self.record.state(k, d.time, d.qpos, d.sensordata)
 
     def __call__(self, run: OpenLoop) -> None:
         if run.i % self.every == 0:
@@ -262,10 +262,6 @@ class _Recorder:
         return self.record.trajectory(limiter=run.hydro.limiter_active_fraction(), wall_s=wall)
 
 
-def _no_driver(run: OpenLoop) -> None:
-    """A driver that takes no frames: simulate then steps the whole OpenLoop itself."""
-
-
 def simulate(
     params: FishParams | None = None,
     *,
@@ -273,8 +269,8 @@ def simulate(
     duration: float = 20.0,
     progress: Callable[[float], None] | None = None,
     record_every: int = 1,
-    driver: Callable[[OpenLoop], None] | None = None,
-    native: bool | None = None,
+    stepped: bool = False,
+    native: bool = True,
 ) -> Trajectory:
     """Swim open loop from rest and record the run.
 
@@ -284,10 +280,10 @@ def simulate(
         duration: simulated time (s), 0 < duration <= 3600.
         progress: called with the simulated time (s) now and then.
         record_every: keep every k-th step in the trajectory.
-        driver: ``driver(run)`` steps the :class:`OpenLoop` (e.g. a video writer
-            calling ``run.advance_to``); the rest of the run is stepped afterwards.
-            Without one the swim is a batch of one (:func:`simulate_batch`).
-        native: the hydrodynamics path, as for ``hydro.installed`` (None = native if numba imports).
+        stepped: True = step an :class:`OpenLoop` one ``mj_step`` at a time (the same trajectory
+            to the bit); False (default) = a batch of one (:func:`simulate_batch`). RK4 is always
+            stepped, and a swim that diverges is rerun stepped, to name the step's time and MuJoCo's cause.
+        native: the hydrodynamics path, as for ``hydro.installed`` (True = compiled where numba imports).
 
     Returns:
         Trajectory (model="mujoco"); ``extra`` holds "ballast" (n, 2) and "limiter_active_fraction".
@@ -304,21 +300,18 @@ def simulate(
                          f"got {type(params).__name__}")
     # RK4: the stepped path reads the derived quantities of the last Runge-Kutta stage, the rollout
     # reader those of the state (up to 0.3 % apart in the summaries), so RK4 keeps the stepped path.
-    if driver is None and (params or DEFAULT).integrator != "RK4":
+    if not stepped and (params or DEFAULT).integrator != "RK4":
         run = simulate_batch(params, gaits=gait, duration=duration, nthread=1, record_every=record_every,
                              native=native, progress=progress, errors="record")[0]
         if run.error is None:
             return run.trajectory
-        driver = _no_driver  # it diverged: the stepped swim raises with the step's time and MuJoCo's cause
-    elif driver is None:
-        driver = _no_driver
+        # it diverged: the stepped swim below raises with the step's time and MuJoCo's cause
     run = OpenLoop(params, gait=gait, duration=duration, native=native)
     rec = _Recorder(run, record_every, progress)
     wall0 = time.perf_counter()
     with run:
         rec.sample(run)
         run.on_step.append(rec)
-        driver(run)
         run.finish()
     return rec.trajectory(run, time.perf_counter() - wall0)
 
@@ -432,7 +425,7 @@ def simulate_batch(
     duration: float = 20.0,
     nthread: int | None = None,
     record_every: int = 1,
-    native: bool | None = None,
+    native: bool = True,
     errors: str = "raise",
     progress: Callable[[float], None] | None = None,
 ) -> list[FishRun]:
@@ -448,7 +441,7 @@ def simulate_batch(
         duration: simulated time (s) of every fish, 0 < duration <= 3600.
         nthread: rollout threads (default os.cpu_count(); 1 for the Python path).
         record_every: keep every k-th step in the trajectories (summaries use them).
-        native: as for ``hydro.installed`` (None = native if numba is importable).
+        native: as for ``hydro.installed`` (True = compiled where numba imports).
         errors: "raise" (DivergenceError on the first fish that blows up) or
             "record" (that fish gets ``error`` set and NaN summaries).
         progress: called with the simulated time (s) every PROGRESS_STEPS steps (the rollout then runs
@@ -512,7 +505,7 @@ def simulate_batch(
                              for key, g, a in zip(keys, glist, alist)])
             before = {key: h.last[11:13].copy() for key, h in hyd.items()}
             wall0 = time.perf_counter()
-            state, _ = rollout.rollout([models[k][0] for k in keys], datas if nth > 1 else datas[0], prev, ctrl)
+            state, sensors = rollout.rollout([models[k][0] for k in keys], datas if nth > 1 else datas[0], prev, ctrl)
             wall_roll += time.perf_counter() - wall0
             for key, h in hyd.items():
                 h.check()
@@ -526,7 +519,7 @@ def simulate_batch(
                         raise DivergenceError(f"simulation diverged between t = {c0 * m0.opt.timestep:.3f} and "
                                               f"{(c0 + n) * m0.opt.timestep:.3f} s: MuJoCo warned {', '.join(warned)}")
                     _check_states(state[i], models[key][0], c0)
-                    readers[i].add(state[i], ctrl[i], c0, prev[i])
+                    readers[i].add(state[i], sensors[i], ctrl[i], c0, prev[i])
                 except DivergenceError as exc:
                     if errors == "raise":
                         raise DivergenceError(f"fish {i} (gait {glist[i]}, amplitude x{alist[i]:g}): {exc}") from None
@@ -593,13 +586,13 @@ class _Samples:
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.record = _Record(m, p, nstep // every + 1)
         # sample 0: the state at rest after the first mj_forward (keyframe controls: 0)
-        self._sample(0, init, np.zeros(m.nu), None)
+        self._sample(0, init, np.zeros(m.nu), None, None)
 
-    def _sample(self, k, before, u, after) -> None:
-        # The MjData as OpenLoop reads it after mj_step: the step's forward pass at the state
-        # before it (callback, actuator forces, kinematics: site/body poses and velocities),
-        # then qpos/qvel/time advanced by the integrator. mj_setState of the state after the
-        # step reproduces that without recomputing derived quantities.
+    def _sample(self, k, before, u, after, sensors) -> None:
+        # The sample OpenLoop records after mj_step: fin thrust and actuator power from the step's
+        # forward pass at the state before it (recomputed here: the callback's read-out is not a
+        # sensor), the sensors of that pass (the rollout returns them) and time and qpos of the state
+        # after it. Sample 0 (``after`` None) is the state at rest after the first mj_forward.
         import mujoco
 
         m, d, h = self.m, self.d, self.h
@@ -608,17 +601,18 @@ class _Samples:
         mujoco.mj_forward(m, d)
         h.check()
         self.record.forces(k, d, h.last)
-        if after is not None:
-            mujoco.mj_setState(m, d, after, self.spec)
-        self.record.state(k, d)
+        if after is None:
+            self.record.state(k, d.time, d.qpos, d.sensordata)
+        else:  # mjSTATE_FULLPHYSICS begins with time, then qpos
+            self.record.state(k, after[0], after[1:1 + m.nq], sensors)
 
-    def add(self, states: np.ndarray, ctrl: np.ndarray, first: int, prev: np.ndarray) -> None:
-        """Samples of the steps first+1 .. first+n (states and their controls, (n, nstate) and (n, nu));
-        ``prev`` is the state before them."""
+    def add(self, states: np.ndarray, sensors: np.ndarray, ctrl: np.ndarray, first: int, prev: np.ndarray) -> None:
+        """Samples of the steps first+1 .. first+n (states, sensordata and controls: (n, nstate),
+        (n, nsensordata) and (n, nu)); ``prev`` is the state before them."""
         e = self.every
         for s in range((first // e + 1) * e, first + states.shape[0] + 1, e):
             j = s - first  # 1-based step within the chunk
-            self._sample(s // e, prev if j == 1 else states[j - 2], ctrl[j - 1], states[j - 1])
+            self._sample(s // e, prev if j == 1 else states[j - 2], ctrl[j - 1], states[j - 1], sensors[j - 1])
 
     def trajectory(self, *, limiter: float) -> tuple[Trajectory, np.ndarray]:
         traj = self.record.trajectory(limiter=limiter)

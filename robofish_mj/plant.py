@@ -16,6 +16,7 @@ the other.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,6 +28,8 @@ from .params import DEFAULT, FishParams
 __all__ = [
     "Plant",
     "FishState",
+    "SensorReadout",
+    "SENSORS",
     "Readout",
     "place",
     "advance",
@@ -150,6 +153,21 @@ class Readout:
     __slots__ = ("position", "rotation", "euler", "velocity", "joint_angles", "ballast", "fin_thrust")
 
 
+SENSORS = ("cb_pos", "head_quat", "head_vel", "head_gyro", "tail_tip")  # robofish.xml's sensors, read in NED
+
+
+@dataclass(frozen=True)
+class SensorReadout:
+    """Sensor rows in NED (:meth:`FishState.from_sensors`): position (n, 3) m of the centre of buoyancy,
+    euler (n, 3) rad (roll, pitch, yaw; yaw wrapped), velocity (n, 6) [u, v, w, p, q, r] in the body
+    frame (m/s, rad/s) and tail_tip (n, 3) m, the fin's trailing edge."""
+
+    position: np.ndarray
+    euler: np.ndarray
+    velocity: np.ndarray
+    tail_tip: np.ndarray
+
+
 class FishState:
     """Named read-outs of a robofish MjData in NED (no state of its own besides scratch).
 
@@ -168,6 +186,37 @@ class FishState:
         self._vel = np.zeros(6)
         self._objvel = mujoco.mj_objectVelocity
         self._site = mujoco.mjtObj.mjOBJ_SITE
+        have = {model.sensor(i).name: model.sensor(i) for i in range(model.nsensor)}
+        missing = [name for name in SENSORS if name not in have]
+        if missing:
+            raise ValueError(f"not a robofish model: it lacks the sensor(s) {', '.join(map(repr, missing))} "
+                             f"(robofish.xml has {', '.join(SENSORS)})")
+        self._sensor_columns = {name: slice(int(have[name].adr[0]), int(have[name].adr[0] + have[name].dim[0]))
+                                for name in SENSORS}
+
+    def from_sensors(self, sensordata: np.ndarray) -> SensorReadout:
+        """The model's sensors read out in NED, from rows of ``MjData.sensordata`` (n, nsensordata).
+
+        The sensors (robofish.xml) are MuJoCo's own read-outs of what the methods below compute from
+        the kinematics: ``cb_pos`` (= :meth:`position_ned`), ``head_quat`` (:meth:`euler_ned`, through
+        the rotation matrix MuJoCo makes of it), ``head_vel`` and ``head_gyro`` (:meth:`velocity_body`)
+        and ``tail_tip`` (:meth:`tail_tip_ned`). ``mujoco.rollout`` returns them for every step.
+        """
+        sd = np.atleast_2d(np.asarray(sensordata, dtype=float))
+        col = self._sensor_columns
+        q = sd[:, col["head_quat"]]
+        # mju_quat2Mat's entries, in its order of operations, of the rows the zyx angles need
+        q00, q11, q22, q33 = q[:, 0] * q[:, 0], q[:, 1] * q[:, 1], q[:, 2] * q[:, 2], q[:, 3] * q[:, 3]
+        r00 = q00 + q11 - q22 - q33
+        r10 = 2 * (q[:, 1] * q[:, 2] + q[:, 0] * q[:, 3])
+        r20 = 2 * (q[:, 1] * q[:, 3] - q[:, 0] * q[:, 2])
+        r21 = 2 * (q[:, 2] * q[:, 3] + q[:, 0] * q[:, 1])
+        r22 = q00 - q11 - q22 + q33
+        # NED: R_ned = F R F, F = diag(1, -1, -1), so R_ned[1,0] = -R[1,0], R_ned[2,0] = -R[2,0]; then Eq. 12
+        euler = np.column_stack([np.arctan2(r21, r22), -np.arcsin(np.clip(-r20, -1.0, 1.0)), np.arctan2(-r10, r00)])
+        lin, ang = sd[:, col["head_vel"]], sd[:, col["head_gyro"]]
+        velocity = np.column_stack([lin[:, 0], -lin[:, 1], -lin[:, 2], ang[:, 0], -ang[:, 1], -ang[:, 2]])
+        return SensorReadout(sd[:, col["cb_pos"]] * _FLIP, euler, velocity, sd[:, col["tail_tip"]] * _FLIP)
 
     def position_ned(self, data) -> np.ndarray:
         """Centre of buoyancy (straight pose) in NED (m), (3,)."""
@@ -249,7 +298,7 @@ class Plant:
     Args:
         params: the fish (default DEFAULT).
         model: a compiled model of ``params`` to use instead of building one.
-        native: the hydrodynamics path (``hydro.installed``'s option; None = native if numba imports).
+        native: the hydrodynamics path (``hydro.installed``'s option): True = compiled where numba imports.
 
     Attributes:
         model, data: the MjModel and MjData.
@@ -258,7 +307,7 @@ class Plant:
         hydro: the installed :class:`robofish_mj.hydro.Hydro` inside the block, else None.
     """
 
-    def __init__(self, params: FishParams | None = None, *, model=None, native: bool | None = None) -> None:
+    def __init__(self, params: FishParams | None = None, *, model=None, native: bool = True) -> None:
         import mujoco
 
         self.params = params or DEFAULT

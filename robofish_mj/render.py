@@ -33,6 +33,7 @@ import os
 import shutil
 import sys
 import warnings
+from contextlib import ExitStack
 from typing import Callable
 
 _GL_PACKAGES = {
@@ -485,11 +486,10 @@ class FrameRenderer:
 
 def record_video(
     model,
-    data,
-    step: Callable[[float], None],
+    trajectory,
     out_path,
     *,
-    duration: float,
+    duration: float | None = None,
     fps: float = 30.0,
     width: int = 640,
     height: int = 480,
@@ -499,66 +499,74 @@ def record_video(
     overwrite: bool = True,
     progress: Callable[[float], None] | None = None,
     show_hydro: bool = False,
+    renderer: "FrameRenderer | None" = None,
 ) -> int:
-    """Render ``data`` every 1/fps s of simulated time into an mp4 (written atomically).
+    """Replay a recorded run into an mp4 (written atomically): the states of record, not a rerun.
 
-    Frame k shows the state at t0 + k/fps, k = 0 .. round(duration * fps) - 1,
-    where t0 is ``data.time`` on entry; so D seconds give fps * D frames.
+    Frame k shows the recorded sample nearest to t0 + k/fps, k = 0 .. round(duration * fps) - 1,
+    t0 = ``trajectory.t[0]``: its ``qpos`` set on an MjData of ``model`` and the kinematics
+    computed (``mj_forward``; no hydrodynamics is needed to draw). A run recorded every
+    ``record_every`` steps places each frame within half that interval of its time.
 
     Args:
-        model, data: the MjModel and the MjData that ``step`` advances.
-        step: ``step(t)`` advances ``data`` to simulated time t (s) (at least);
-            it runs the physics (controls, ``mj_step``), the renderer only reads.
+        model: the MjModel the run was recorded on (or one with the same qpos layout).
+        trajectory: a :class:`~robofish_mj.trajectory.Trajectory` with ``qpos`` (``openloop.simulate``,
+            ``ClosedLoop.run``, ``experiments.run_track``'s ``trajectory``).
         out_path: the .mp4 to write.
-        duration: simulated seconds, 0 < duration <= 3600.
+        duration: simulated seconds to show, 0 < duration <= 3600 (default: the record's span).
         fps: frames per simulated second, 1..240.
         width, height, camera: as :class:`FrameRenderer`.
         path_ned: reference path to overlay, NED (m), (n, 3) or (n, 2).
-        trail: overlay the fish's trail (centre of buoyancy, robofish models only).
+        trail: overlay the fish's trail (its recorded positions at the frames so far).
         overwrite: False: an existing ``out_path`` is an error.
         progress: called with the simulated time done (s) after each frame.
         show_hydro: draw the physics geometry inside a see-through skin (:class:`FrameRenderer`).
+        renderer: an open FrameRenderer to draw with (its size, camera and show_hydro are used);
+            default: one made here and closed after.
 
     Returns:
         The number of frames written.
 
     Raises:
-        ValueError, PermissionError: bad output path or options (before any stepping).
+        ValueError, PermissionError: bad output path or options, or a trajectory without qpos.
         FFmpegNotFoundError, GLUnavailableError: missing programs or libraries.
     """
     import mediapy
 
     out = check_output_path(out_path, force=overwrite, suffixes=VIDEO_SUFFIXES)
-    duration = check_range("duration", duration, 0.0, 3600.0, lo_open=True, unit="s")
+    qpos = getattr(trajectory, "qpos", None)
+    if qpos is None or qpos.ndim != 2 or qpos.shape[1] != model.nq or qpos.shape[0] != trajectory.t.shape[0]:
+        raise ValueError(f"record_video replays a Trajectory's qpos (n, {model.nq}) recorded on this model; "
+                         f"got {None if qpos is None else qpos.shape}")
+    t = trajectory.t
+    span = float(t[-1] - t[0])
+    duration = check_range("duration", span if duration is None else duration, 0.0, 3600.0, lo_open=span > 0,
+                           unit="s")
     fps = check_range("fps", fps, 1.0, 240.0, unit="frames/s")
-    if width % 2 or height % 2:
-        raise ValueError(f"video width and height must be even (H.264 4:2:0), got {width}x{height}")
+    w, h = (renderer.width, renderer.height) if renderer is not None else (width, height)
+    if w % 2 or h % 2:
+        raise ValueError(f"video width and height must be even (H.264 4:2:0), got {w}x{h}")
     ensure_ffmpeg()
-    reader = None
-    if trail:
-        from .plant import FishState
-
-        try:
-            reader = FishState(model)
-        except ValueError:
-            reader = None
     nframe = max(int(round(duration * fps)), 1)
-    t0 = float(data.time)
-    trail_pts: list[np.ndarray] = []
-    with FrameRenderer(model, width=width, height=height, camera=camera, show_hydro=show_hydro) as fr, write_atomic(
-        out
-    ) as tmp:
+    frame_t = t[0] + np.arange(nframe) / fps
+    pick = np.clip(np.searchsorted(t, frame_t), 1, t.size - 1) if t.size > 1 else np.zeros(nframe, dtype=int)
+    if t.size > 1:  # the nearer of the two samples around each frame time
+        pick = np.where(frame_t - t[pick - 1] <= t[pick] - frame_t, pick - 1, pick)
+    trail_ned = trajectory.position_ned[pick] if trail else None
+    d = mujoco.MjData(model)
+    with ExitStack() as stack:
+        fr = renderer if renderer is not None else stack.enter_context(
+            FrameRenderer(model, width=width, height=height, camera=camera, show_hydro=show_hydro))
+        tmp = stack.enter_context(write_atomic(out))
         with mediapy.VideoWriter(tmp, (fr.height, fr.width), fps=fps) as writer:
-            for k in range(nframe):
-                t = t0 + k / fps
-                if k:
-                    step(t)
-                if reader is not None:
-                    trail_pts.append(reader.position_ned(data))
-                trail_arr = np.array(trail_pts) if len(trail_pts) > 1 else None
-                writer.add_image(fr.render(data, path_ned=path_ned, trail_ned=trail_arr))
+            for k, i in enumerate(pick):
+                d.qpos[:] = qpos[i]
+                d.time = t[i]
+                mujoco.mj_forward(model, d)
+                shown = trail_ned[:k + 1] if trail_ned is not None and k > 0 else None
+                writer.add_image(fr.render(d, path_ned=path_ned, trail_ned=shown))
                 if progress is not None:
-                    progress(t - t0)
+                    progress(float(frame_t[k] - t[0]))
     return nframe
 
 
@@ -581,17 +589,18 @@ def render_swim(
 ) -> dict:
     """Swim open loop from rest with the hydrodynamics installed and write an mp4.
 
-    One run of ``robofish_mj.openloop.simulate``: the video writer drives its
-    stepping (``driver``), taking a frame every 1/fps s of simulated time, and
-    the trajectory is recorded on the way. An ``out_path`` ending in .png
-    writes the last frame only.
+    One run of ``robofish_mj.openloop.simulate``, then its record replayed
+    (:func:`record_video`): the frames are the returned trajectory's states. An
+    ``out_path`` ending in .png writes the last state only.
 
     Args:
         params: the fish (default DEFAULT).
         gait: "forward", "ccw", "cw", "paper" or "none".
         duration: simulated time (s), 0 < duration <= 3600.
         out_path: .mp4 (video) or .png (last frame).
-        fps, width, height, camera, path_ned, trail, overwrite, progress, show_hydro: as :func:`record_video`.
+        fps, width, height, camera, path_ned, trail, overwrite, progress, show_hydro: as :func:`record_video`
+            (``progress`` follows the frames written).
+        record_every: physics steps per recorded sample (a frame shows the nearest one).
 
     Returns:
         {"path": str, "frames": int, "duration_s": float, "fps": float,
@@ -602,6 +611,7 @@ def render_swim(
         GLUnavailableError, FFmpegNotFoundError: missing libraries or programs.
         robofish_mj.openloop.DivergenceError: the simulation blew up.
     """
+    from . import model as fishmodel
     from .openloop import GAITS, simulate
 
     p = params or DEFAULT
@@ -612,27 +622,22 @@ def render_swim(
     out = check_output_path(out_path, force=overwrite, suffixes=VIDEO_SUFFIXES + IMAGE_SUFFIXES)
     if not still:
         ensure_ffmpeg()
-    written = {}
-
-    def drive(run) -> None:
-        """Render while the swim runs: one simulation gives the trajectory and the video."""
-        m, d = run.model, run.data
+    m = fishmodel.load(p)
+    # the renderer first: a missing GL library is reported before the swim is simulated
+    with FrameRenderer(m, width=width, height=height, camera=camera, show_hydro=show_hydro) as fr:
+        traj = simulate(p, gait=gait, duration=duration, record_every=record_every)
         if still:
             import mediapy
 
-            with FrameRenderer(m, width=width, height=height, camera=camera, show_hydro=show_hydro) as fr:  # errors first
-                run.finish()
-                with write_atomic(out) as tmp:
-                    mediapy.write_image(tmp, fr.render(d, path_ned=path_ned))
-            written["frames"] = 1
+            d = mujoco.MjData(m)
+            d.qpos[:] = traj.qpos[-1]
+            mujoco.mj_forward(m, d)
+            with write_atomic(out) as tmp:
+                mediapy.write_image(tmp, fr.render(d, path_ned=path_ned))
+            frames = 1
         else:
-            written["frames"] = record_video(
-                m, d, run.advance_to, out, duration=duration, fps=fps, width=width, height=height, camera=camera,
-                path_ned=path_ned, trail=trail, overwrite=True, progress=progress, show_hydro=show_hydro,
-            )
-
-    traj = simulate(p, gait=gait, duration=duration, driver=drive, record_every=record_every)
-    frames = written["frames"]
+            frames = record_video(m, traj, out, duration=duration, fps=fps, path_ned=path_ned, trail=trail,
+                                  overwrite=True, progress=progress, renderer=fr)
     return {
         "path": str(out),
         "frames": frames,
@@ -655,18 +660,24 @@ def render_track(
     overwrite: bool = True,
     progress: Callable[[float], None] | None = None,
     show_hydro: bool = False,
+    params: FishParams | None = None,
+    guidance: str | None = None,
+    record_every: int = 10,
 ) -> dict:
     """Track a path closed loop (``robofish_mj.experiments.run_track``) and write an mp4 of it.
 
-    One run: the video writer drives the closed loop's stepping, so the video
-    shows exactly the tracking whose RMSE is returned. The reference path is
-    drawn as an overlay, the fish's trail behind it.
+    One run, then its record replayed (:func:`record_video`): the video shows exactly the
+    tracking whose RMSE is returned. The reference path is drawn as an overlay, the fish's
+    trail behind it.
 
     Args:
         path: "p1", "p2", a CSV file or a ``robofish_mj.control.paths.Path``.
         out_path: the .mp4 to write (atomically).
         duration: simulated seconds (default: the path's).
-        fps, width, height, camera, overwrite, progress, show_hydro: as :func:`record_video`.
+        fps, width, height, camera, overwrite, progress, show_hydro: as :func:`record_video`
+            (``progress`` follows the frames written).
+        params: the fish (default DEFAULT). guidance: as for ``run_track`` (default "ours").
+        record_every: physics steps per recorded sample.
 
     Returns:
         {"path": str, "frames": int, "duration_s": float, "fps": float, "track": TrackResult}.
@@ -679,14 +690,11 @@ def render_track(
     out = check_output_path(out_path, force=overwrite, suffixes=VIDEO_SUFFIXES)
     ensure_ffmpeg()
     reference = pth.position(np.linspace(0.0, dur, 400))
-    written = {}
+    from . import model as fishmodel
 
-    def drive(stepper) -> None:
-        written["frames"] = record_video(
-            stepper.model, stepper.data, stepper.advance_to, out, duration=dur, fps=fps, width=width,
-            height=height, camera=camera, path_ned=reference, trail=True, overwrite=True, progress=progress,
-            show_hydro=show_hydro,
-        )
-
-    result = run_track(pth, duration=dur, driver=drive)
-    return {"path": str(out), "frames": written["frames"], "duration_s": dur, "fps": fps, "track": result}
+    m = fishmodel.load((params or DEFAULT).replace(gait__ramp_time=0.0))
+    with FrameRenderer(m, width=width, height=height, camera=camera, show_hydro=show_hydro) as fr:
+        result = run_track(pth, duration=dur, params=params, guidance=guidance, record_every=record_every)
+        frames = record_video(m, result.trajectory, out, duration=dur, fps=fps, path_ned=reference, trail=True,
+                              overwrite=True, progress=progress, renderer=fr)
+    return {"path": str(out), "frames": frames, "duration_s": dur, "fps": fps, "track": result}

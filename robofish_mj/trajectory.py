@@ -14,7 +14,7 @@ above = the paper's "CCW" in its X-right/Y-up plots (docs/model.md, "Frames and 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -63,6 +63,9 @@ class Trajectory:
         nose_ahead_m: how far the snout sits ahead of the reference point along the head's
             x axis (m); NaN when unknown (then no snout amplitude is reported).
         body_length_m: BL (m), the unit of the snout amplitude.
+        qpos: MuJoCo's qpos at each sample, (n, nq), what a video replays
+            (``robofish_mj.render.record_video``); None for the analytic model.
+        extra: what a run records besides (named in the docstring of the function that ran it).
     """
 
     t: np.ndarray
@@ -78,6 +81,18 @@ class Trajectory:
     extra: dict = field(default_factory=dict)
     nose_ahead_m: float = math.nan
     body_length_m: float = 0.2
+    qpos: np.ndarray | None = None
+
+    def select(self, mask: np.ndarray) -> "Trajectory":
+        """The samples of ``mask`` (boolean (n,) or indices) as a new Trajectory; arrays in ``extra``
+        whose first axis runs over the samples are selected too, the rest is kept as it is."""
+        n = self.t.shape[0]
+
+        def pick(v):
+            return v[mask] if isinstance(v, np.ndarray) and v.ndim and v.shape[0] == n else v
+
+        per_sample = {f.name: pick(getattr(self, f.name)) for f in fields(self) if f.name != "extra"}
+        return Trajectory(**per_sample, extra={k: pick(v) for k, v in self.extra.items()})
 
     def second_half(self) -> np.ndarray:
         """Boolean mask of the samples in the second half of the run."""

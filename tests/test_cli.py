@@ -195,7 +195,6 @@ def test_cli_track_guidance_paper_differs_from_ours(capsys):
 
 @pytest.mark.parametrize("argv,needle", [
     (["track", "p2", "--guidance", "pursuit"], "invalid choice: 'pursuit'"),
-    (["track", "p2", "--guidance", "paper", "--video", "x.mp4"], "--video renders the default guidance only"),
     (["step", "yaw", "10", "--initial-speed", "0.1"], "--initial-speed applies to speed steps only"),
     (["step", "speed", "0.2", "--initial-speed", "0.9"], "--initial-speed must be in [0, 0.45] m/s"),
 ])

@@ -49,7 +49,7 @@ def test_table1_speed_step(v):
     "Closed-loop gains"): its error falls by e in ~7 s."""
     r = run_step_test("speed", v, duration=30)
     assert r.initial == pytest.approx(round(v - 0.1, 1))
-    drive0 = r.record["command"][0, 0]  # the speed drive held as the step begins
+    drive0 = r.record.extra["command"][0, 0]  # the speed drive held as the step begins
     if r.initial == 0.0:
         assert r.warmup == {} and drive0 == 0.0  # at rest with the drive at 0: the steady state of 0 m/s
     else:
@@ -115,7 +115,7 @@ def test_table2_roll_and_pitch_together():
     from 4.69 s (the paper: 0.38 s and 0.37 s; docs/validation.md, "The paper's claims")."""
     r = run_tilt_step(20.0, -15.0, duration=6)
     assert (r.roll.setpoint, r.pitch.setpoint, r.speed_mps) == (20.0, -15.0, 0.2)
-    assert np.array_equal(r.roll.record["position"], r.pitch.record["position"])  # one run
+    assert np.array_equal(r.roll.record.position_ned, r.pitch.record.position_ned)  # one run
     assert r.roll.overshoot_pct <= 3.0 and r.pitch.overshoot_pct <= 3.0
     assert r.roll.settling_time_s is not None and r.roll.settling_time_s <= 2.0
     assert r.pitch.settling_time_s is not None and r.pitch.settling_time_s <= 5.2

@@ -360,8 +360,8 @@ def test_autopilot_action_reproduces_the_dm_policy():
             obs, r, *_ = env.step(u.autopilot_action())
             pos.append(u.physics.position_ned())
             ret += r
-        np.testing.assert_allclose(np.array(pos), ref["position_ned"], atol=1e-5)
-        assert ret == pytest.approx(ref["episode_return"], rel=1e-3)
+        np.testing.assert_allclose(np.array(pos), ref.position_ned, atol=1e-5)
+        assert ret == pytest.approx(ref.extra["episode_return"], rel=1e-3)
     finally:
         env.close()
         dm.close()

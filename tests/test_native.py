@@ -77,13 +77,18 @@ def test_native_chosen_automatically_and_restored(m):
     assert hydro.active(m) is None
 
 
-def test_native_required_without_numba(m, monkeypatch):
+def test_without_numba_native_falls_back_to_python(m, monkeypatch):
+    """native=True (the default) runs the compiled callback where numba imports, the Python one
+    without it (Hydro.native says which); anything but a bool is refused in one line."""
+    with hydro.installed(m) as h:
+        assert h.native
     monkeypatch.setattr(native._ffi, "numba", None)
-    with pytest.raises(RuntimeError, match="numba"):
-        with hydro.installed(m, native=True):
-            pass
-    with hydro.installed(m) as h:  # None falls back to Python
+    with hydro.installed(m, native=True) as h:
         assert not h.native
+    assert mujoco.get_mjcb_passive() is None
+    with pytest.raises(ValueError, match="native must be True .* or False, got None"):
+        with hydro.installed(m, native=None):
+            pass
     assert mujoco.get_mjcb_passive() is None
 
 
@@ -136,10 +141,10 @@ def test_chains_to_previous_native_callback(m):
 
 
 def test_batch_matches_the_stepped_swim():
-    """The rollout batch (two fish on two threads) against OpenLoop stepping one mj_step at a time (a
-    driver that does nothing makes simulate step the OpenLoop)."""
+    """The rollout batch (two fish on two threads) against OpenLoop stepping one mj_step at a time
+    (stepped=True)."""
     runs = openloop.simulate_batch(None, gaits=["forward", "ccw"], duration=0.6, nthread=2)
-    ref = openloop.simulate(None, gait="forward", duration=0.6, driver=lambda run: None)
+    ref = openloop.simulate(None, gait="forward", duration=0.6, stepped=True)
     tb = runs[0].trajectory
     for k in ("t", "position_ned", "euler_ned", "velocity_body", "joint_angles", "fin_thrust", "tail_tip_ned"):
         a, b = getattr(tb, k), getattr(ref, k)
@@ -163,13 +168,18 @@ def _tracking_loop(path, *, config=None):
     return loop
 
 
-RECORD_KEYS = ("t", "position", "euler", "u", "command", "ballast", "joint_angles", "drive")
+RECORD_FIELDS = ("t", "position_ned", "euler_ned", "velocity_body", "joint_angles", "fin_thrust", "tail_tip_ned",
+                 "qpos")
+RECORD_EXTRA = ("command", "ballast", "drive")
 
 
 def _assert_same_run(a, b, atol=1e-11):
-    for key in RECORD_KEYS:
-        assert a[key].shape == b[key].shape, key
-        np.testing.assert_allclose(a[key], b[key], rtol=0, atol=atol, err_msg=key)
+    """Two closed-loop Trajectories agree sample for sample to ``atol`` in every recorded channel."""
+    pairs = [(k, getattr(a, k), getattr(b, k)) for k in RECORD_FIELDS]
+    pairs += [(k, a.extra[k], b.extra[k]) for k in RECORD_EXTRA]
+    for key, x, y in pairs:
+        assert x.shape == y.shape, key
+        np.testing.assert_allclose(x, y, rtol=0, atol=atol, err_msg=key)
 
 
 @pytest.mark.parametrize("path_name", ["p1", "p2"])
@@ -210,16 +220,17 @@ def test_compiled_loop_set_points_and_continuation():
         loop.reset(speed=0.0, command=closedloop.Command(speed_drive=speed_to_drive(0.2)))
         loop.autopilot.hold(speed=0.2, yaw=0.0, pitch=stairs, roll=None)  # roll open loop
 
-        out[nat] = loop.run(1.2, native=nat)  # compiled (or Python) up to 1.2 s ...
-        out[nat]["next"] = loop.run(0.5, native=False)  # ... then the per-step Python loop on the same objects
-    _assert_same_run(out[True], out[False])
-    _assert_same_run(out[True]["next"], out[False]["next"])
-    assert out[True]["command"][-1, 3] == 0.0  # the open-loop roll channel held its output
+        first = loop.run(1.2, native=nat)  # compiled (or Python) up to 1.2 s ...
+        out[nat] = (first, loop.run(0.5, native=False))  # ... then the per-step Python loop on the same objects
+    assert out[True][0].extra["compiled"] and not out[False][0].extra["compiled"]
+    _assert_same_run(out[True][0], out[False][0])
+    _assert_same_run(out[True][1], out[False][1])
+    assert out[True][0].extra["command"][-1, 3] == 0.0  # the open-loop roll channel held its output
 
 
 def test_compiled_loop_is_the_default():
     """The default run is the compiled loop where it applies (the same run as native=True to the bit);
-    native=True says why it cannot run, e.g. with RK4."""
+    where it cannot run (RK4) the run is per step, and compiled_refusal says why."""
     from robofish_mj import closedloop
     from robofish_mj.native import loop_kernel as native_loop
     from robofish_mj.control.paths import p2
@@ -230,13 +241,14 @@ def test_compiled_loop_is_the_default():
     loop = _tracking_loop(p2())
     b = loop.run(0.5, native=True)
     _assert_same_run(a, b, atol=0.0)
-    with pytest.raises(ValueError, match="native must be"):
+    assert a.extra["compiled"] and loop.compiled_refusal() is None
+    with pytest.raises(ValueError, match="native must be True or False"):
         loop.run(0.1, native="loop")
     rk4 = closedloop.ClosedLoop(DEFAULT.replace(integrator="RK4"))
     rk4.reset(speed=0.1)
     rk4.autopilot.hold(speed=0.1)
-    with pytest.raises(ValueError, match="native=True cannot run here: .*other than RK4"):
-        rk4.run(0.05, native=True)
+    assert "other than RK4" in rk4.compiled_refusal()
+    assert not rk4.run(0.05, native=True).extra["compiled"]
 
 
 def test_compiled_loop_blow_up_names_time_and_cause():
@@ -245,13 +257,10 @@ def test_compiled_loop_blow_up_names_time_and_cause():
     from robofish_mj.plant import DivergenceError
 
     loop = _tracking_loop(p2())
-
-    def driver(stepper):
-        stepper.advance_to(0.1)
-        stepper.data.qpos[3] = np.nan
-
+    assert loop.run(0.1).extra["compiled"]
+    loop.data.qpos[3] = np.nan
     with pytest.raises(DivergenceError, match=r"simulation diverged at t = 0\.10\d s: MuJoCo warning mjWARN_BADQPOS"):
-        loop.run(1.0, native=True, driver=driver)
+        loop.run(0.9, native=True)
     assert isinstance(loop, closedloop.ClosedLoop)
 
 
@@ -269,19 +278,6 @@ def test_step_times_are_mujocos_clock():
         assert d.time == times[k]
 
 
-def test_compiled_loop_with_a_frame_driver():
-    """A video driver stops the run every 1/30 s, mid autopilot period: the compiled loop runs the whole
-    periods in between, the per-step loop the rest, and the result is the per-step loop's."""
-    from robofish_mj.control.paths import p2
-
-    def driver(stepper):
-        for k in range(1, 45):
-            stepper.advance_to(k / 30)
-
-    out = {nat: _tracking_loop(p2()).run(1.6, native=nat, driver=driver) for nat in (False, True)}
-    _assert_same_run(out[True], out[False])
-
-
 def test_python_control_callback_keeps_the_per_step_loop():
     """A Python mjcb_control cannot run inside compiled code: the default path falls back to the
     per-step loop (same result as native=False), and native=True says why it cannot run."""
@@ -294,8 +290,8 @@ def test_python_control_callback_keeps_the_per_step_loop():
         a = loops[0].run(0.2)
         assert len(calls) >= 200  # the callback ran at every step
         b = loops[1].run(0.2, native=False)
-        with pytest.raises(ValueError, match="no Python control callback"):
-            loops[2].run(0.1, native=True)
+        assert "no Python control callback" in loops[2].compiled_refusal()
+        assert not a.extra["compiled"]
     finally:
         mujoco.set_mjcb_control(None)
     _assert_same_run(a, b, atol=0.0)
@@ -315,5 +311,5 @@ def test_compiled_loop_refuses_outputs_beyond_the_gait_ranges():
     loop = closedloop.ClosedLoop(DEFAULT, config=wide)
     loop.reset(speed=0.1)
     loop.autopilot.hold(speed=0.1)
-    with pytest.raises(ValueError, match="output limits"):
-        loop.run(0.1, native=True)
+    assert "output limits" in loop.compiled_refusal()
+    assert not loop.run(0.1).extra["compiled"]

@@ -120,16 +120,18 @@ def test_bad_arguments():
 
 def test_batch_of_one_equals_the_stepped_swim_across_chunks(monkeypatch):
     """simulate (a batch of one through mujoco.rollout, here in chunks of 300 steps with progress after
-    each; without progress in chunks of CHUNK_STEPS) gives the trajectory of OpenLoop stepping one mj_step at a time (a driver that does nothing)."""
-    stepped = openloop.simulate(DEFAULT, gait="ccw", duration=1.0, record_every=7, driver=lambda run: None)
+    each; without progress in chunks of CHUNK_STEPS) gives the trajectory of OpenLoop stepping one mj_step
+    at a time (stepped=True), to the bit: the rollout's sensordata are the stepped data's sensors."""
+    stepped = openloop.simulate(DEFAULT, gait="ccw", duration=1.0, record_every=7, stepped=True)
     monkeypatch.setattr(openloop, "PROGRESS_STEPS", 300)  # with progress the rollout runs in these chunks
     seen = []
     rolled = openloop.simulate(DEFAULT, gait="ccw", duration=1.0, record_every=7, progress=seen.append)
     assert seen == pytest.approx([0.3, 0.6, 0.9, 1.0])
-    for key in ("t", "position_ned", "euler_ned", "velocity_body", "joint_angles", "fin_thrust", "tail_tip_ned"):
+    for key in ("t", "position_ned", "euler_ned", "velocity_body", "joint_angles", "fin_thrust", "tail_tip_ned",
+                "qpos"):
         a, b = getattr(rolled, key), getattr(stepped, key)
         assert a.shape == b.shape, key
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=key)
+        np.testing.assert_array_equal(a, b, err_msg=key)
     assert rolled.extra["limiter_active_fraction"] == stepped.extra["limiter_active_fraction"] == 0.0
     assert abs(rolled.euler_ned[-1, 2]) > 0.05  # it turned: the comparison is not of a fish at rest
     monkeypatch.setattr(openloop, "CHUNK_STEPS", 400)

@@ -54,6 +54,36 @@ def test_readout_is_the_named_readers(fish_model):
     assert r.fin_thrust == 0.125
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sensors_read_what_the_readers_compute(fish_model, seed):
+    """The MJCF sensors (cb_pos, head_quat, head_vel, head_gyro, tail_tip) read out in NED equal the
+    kinematic readers to the bit, at a random tilted, moving, bent pose, one row or many at once."""
+    m = fish_model
+    d = mujoco.MjData(m)
+    st = plant.FishState(m)
+    rng = np.random.default_rng(seed)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    q = rng.normal(size=4)
+    d.qpos[3:7] = q / np.linalg.norm(q)
+    d.qpos[list(st.ids.chain_qpos)] = rng.uniform(-0.5, 0.5, 4)
+    d.qvel[:] = rng.normal(scale=0.3, size=m.nv)
+    mujoco.mj_forward(m, d)
+    s = st.from_sensors(np.stack([d.sensordata, d.sensordata]))
+    assert s.position.shape == (2, 3) and s.velocity.shape == (2, 6)
+    np.testing.assert_array_equal(s.position[1], st.position_ned(d))
+    np.testing.assert_array_equal(s.euler[1], st.euler_ned(d))
+    np.testing.assert_array_equal(s.velocity[1], st.velocity_body(d))
+    np.testing.assert_array_equal(s.tail_tip[1], st.tail_tip_ned(d))
+    assert abs(s.euler[1, 0]) > 1e-3 and abs(s.euler[1, 1]) > 1e-3  # a tilted pose: every angle is exercised
+
+
+def test_a_model_without_the_sensors_is_refused():
+    spec = mujoco.MjSpec.from_file(str(fishmodel.xml_path(scene=False)))
+    spec.delete(spec.sensor("tail_tip"))
+    with pytest.raises(ValueError, match=r"lacks the sensor\(s\) 'tail_tip' \(robofish.xml has"):
+        plant.FishState(spec.compile())
+
+
 @pytest.mark.parametrize("nstep", [1, 2, 5])
 def test_advance_split_is_mj_step(fish_model, nstep):
     """dm_control's legacy order (mj_step2, then mj_step1 of the new state) gives mj_step's states to the bit."""

@@ -15,6 +15,7 @@ import mujoco
 from robofish_mj import cli
 from robofish_mj import model as fishmodel
 from robofish_mj.commands import render as render_cmd
+from robofish_mj.params import DEFAULT
 
 EGL_PACKAGES = "libegl1 libopengl0 libgl1-mesa-dri"
 
@@ -162,23 +163,38 @@ def test_video_has_fps_times_duration_frames(tmp_path, duration):
     assert not [p for p in os.listdir(tmp_path) if p != "swim.mp4"], "temporary file left behind"
 
 
-def test_record_video_with_a_step_function(tmp_path, scene):
+def test_record_video_replays_the_nearest_recorded_states(tmp_path, monkeypatch):
+    """Each frame is the recorded sample nearest its time k/fps (qpos and time as recorded), and the trail
+    is the recorded positions at the frames so far; a trajectory without qpos is refused."""
+    import dataclasses
+
     import mediapy
 
+    from robofish_mj import openloop
+
+    traj = openloop.simulate(DEFAULT, gait="forward", duration=0.4, record_every=7)  # a sample every 7 ms
     m = fishmodel.load()
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    calls = []
+    shown = []
+    draw = render.FrameRenderer.render
 
-    def step(t):  # kinematic: slide the fish forward, no physics
-        calls.append(t)
-        d.time = t
-        d.qpos[0] = 0.2 * t
-        mujoco.mj_forward(m, d)
+    def spy(self, data, **kw):
+        shown.append((data.time, data.qpos.copy(), kw.get("trail_ned")))
+        return draw(self, data, **kw)
 
-    n = render.record_video(m, d, step, tmp_path / "v.mp4", duration=0.4, fps=20, width=96, height=64)
-    assert n == 8 and len(calls) == 7 and calls[-1] == pytest.approx(0.35)
-    assert len(mediapy.read_video(tmp_path / "v.mp4")) == 8
+    monkeypatch.setattr(render.FrameRenderer, "render", spy)
+    n = render.record_video(m, traj, tmp_path / "v.mp4", fps=20, width=96, height=64)
+    assert n == 8 == len(shown) and len(mediapy.read_video(tmp_path / "v.mp4")) == 8
+    picks = []
+    for k, (t, q, _) in enumerate(shown):
+        i = int(np.argmin(np.abs(traj.t - k / 20)))
+        picks.append(i)
+        assert t == traj.t[i] and abs(t - k / 20) <= 3.5e-3 + 1e-12
+        np.testing.assert_array_equal(q, traj.qpos[i])
+    assert shown[0][2] is None
+    np.testing.assert_array_equal(shown[-1][2], traj.position_ned[picks])
+    with pytest.raises(ValueError, match="replays a Trajectory's qpos"):
+        render.record_video(m, dataclasses.replace(traj, qpos=None), tmp_path / "w.mp4")
+    assert not (tmp_path / "w.mp4").exists()
 
 
 def test_png_still(tmp_path):
@@ -349,11 +365,14 @@ def test_swim_and_track_video_one_run(tmp_path, capsys):
 
     from robofish_mj import cli
 
-    for argv, name in ((["swim", "--duration", "0.5"], "s.mp4"), (["track", "p2", "--duration", "0.5"], "t.mp4")):
+    for argv, name in ((["swim", "--duration", "0.5"], "s.mp4"), (["track", "p2", "--duration", "0.5"], "t.mp4"),
+                       (["track", "p2", "--duration", "0.5", "--guidance", "paper"], "tp.mp4")):
         out = tmp_path / name
         assert cli.main([*argv, "--json", "--video", str(out), "--video-camera", "top"]) == 0
         summary = json.loads(capsys.readouterr().out)
         assert summary["video"] == str(out)
+        if "--guidance" in argv:  # the video's run is the guidance asked for
+            assert summary["guidance"] == "paper"
         assert abs(len(mediapy.read_video(str(out))) - 15) <= 1
         assert cli.main([*argv, "--video", str(out)]) == 2  # exists, no --force
         assert "--force" in capsys.readouterr().err

@@ -86,16 +86,17 @@ def test_split_refuses_bad_input():
 
 
 def _ctrl_log(loop, duration):
-    rows = []
-
-    def driver(stepper):
-        n = int(round(duration / stepper.model.opt.timestep))
-        for _ in range(n):
-            stepper.advance_to(stepper.data.time - loop._t_offset + stepper.model.opt.timestep)
-            rows.append(np.array(stepper.data.ctrl[loop._servo_ids]))
-
-    rec = loop.run(duration, native=False, driver=driver)
-    return np.array(rows), rec
+    """The per-step loop by hand: the servo controls written before each step (n, 3), the commands (n, 4)
+    and the drive (frequency Hz, amplitude scale) they were split into (n, 2)."""
+    rows, cmds, drive = [], [], []
+    with loop.plant:
+        for _ in range(int(round(duration / loop.model.opt.timestep))):
+            cmd = loop.step_control()
+            rows.append(np.array(loop.data.ctrl[loop._servo_ids]))
+            cmds.append(cmd.as_tuple())
+            drive.append(loop.drive.split(cmd.speed_drive, cmd.turn_bias_rad))
+            loop.plant.step()
+    return np.array(rows), {"command": np.array(cmds), "drive": np.array(drive)}
 
 
 def test_frequency_changes_are_phase_continuous():

@@ -309,11 +309,13 @@ def test_autopilot_policy_runs(name):
     try:
         r = tasks.run(env, tasks.autopilot_policy(env))
         n = 51
-        assert r["time"].shape == (n,) and r["position_ned"].shape == (n, 3) and r["action"].shape == (n, 4)
-        assert np.all(np.isfinite(r["position_ned"])) and np.all(np.isfinite(r["action"][:-1]))
-        assert np.all((r["reward"][1:] >= 0) & (r["reward"][1:] <= 1))
+        act, reward = r.extra["action"], r.extra["reward"]
+        assert r.t.shape == (n,) and r.position_ned.shape == (n, 3) and act.shape == (n, 4)
+        assert r.qpos.shape == (n, env.physics.model.nq) and r.tail_tip_ned.shape == (n, 3)
+        assert np.all(np.isfinite(r.position_ned)) and np.all(np.isfinite(act[:-1]))
+        assert np.all((reward[1:] >= 0) & (reward[1:] <= 1))
         spec = env.action_spec()
-        assert np.all(r["action"][:-1] >= spec.minimum) and np.all(r["action"][:-1] <= spec.maximum)
+        assert np.all(act[:-1] >= spec.minimum) and np.all(act[:-1] <= spec.maximum)
     finally:
         env.close()
 
@@ -342,9 +344,12 @@ def test_autopilot_through_env_matches_closedloop_short():
     finally:
         env.close()
     cli = run_track(paths.p2(), duration=2.0)
-    np.testing.assert_allclose(r["time"], cli.t, atol=1e-9)
-    np.testing.assert_allclose(r["position_ned"], cli.position, atol=1e-9)
-    np.testing.assert_allclose(r["action"][:-1], cli.command[1:], atol=1e-9)
+    np.testing.assert_allclose(r.t, cli.t, atol=1e-9)
+    np.testing.assert_allclose(r.position_ned, cli.position, atol=1e-9)
+    np.testing.assert_allclose(r.extra["action"][:-1], cli.command[1:], atol=1e-9)
+    # the records agree where both record the same instant's state: fin thrust, tail tip, qpos
+    for key in ("fin_thrust", "tail_tip_ned", "qpos"):
+        np.testing.assert_allclose(getattr(r, key), getattr(cli.trajectory, key), atol=1e-9, err_msg=key)
 
 
 @slow
@@ -361,8 +366,8 @@ def test_autopilot_through_env_reproduces_cli_track_p2(paper_tracks):
             r = tasks.run(env, tasks.autopilot_policy(env))
         finally:
             env.close()
-        assert r["time"][-1] == pytest.approx(cli.t[-1])
-        env_rmse = metrics.rmse_3d(r["observations"]["path_error"])
+        assert r.t[-1] == pytest.approx(cli.t[-1])
+        env_rmse = metrics.rmse_3d(r.extra["observations"]["path_error"])
         assert env_rmse == pytest.approx(cli.rmse_3d_m, rel=0.05), timing
 
 

@@ -125,6 +125,7 @@
     <framequat name="head_quat" objtype="body" objname="head"/>
     <velocimeter name="head_vel" site="cb"/>
     <gyro name="head_gyro" site="cb"/>
+    <framepos name="tail_tip" objtype="site" objname="fin_te"/>
   </sensor>
 
   <keyframe>

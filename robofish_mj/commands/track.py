@@ -6,7 +6,7 @@ look-ahead steering, the along-track speed law with the path speed fed forward, 
 the tracking yaw loop, the run of the Table 3 tests; ``--guidance paper`` is the paper's Eq. (23)
 on our fish, ``AutopilotConfig()`` as it is (``control.tracking.guidance_config``). JSON keys: path,
 guidance, rmse_m ([x, y, z]), rmse_3d_m, mean_speed_mps, duration_s, sim_time_s, wall_time_s, the
-recoil and joint keys (and video with ``--video FILE``, default guidance only).
+recoil and joint keys (and video with ``--video FILE``: the run's record replayed).
 """
 
 from __future__ import annotations
@@ -39,8 +39,6 @@ def run(args: argparse.Namespace) -> int:
     from ..control.paths import get_path
 
     path = get_path(args.path)  # FileNotFoundError / ValueError -> one line, exit 2
-    if args.video and args.guidance != "ours":
-        raise ValueError("--video renders the default guidance only; drop --video or --guidance paper")
     check_video(args)  # an existing --video FILE without --force: exit 2 before simulating
     duration = args.duration if args.duration is not None else path.duration
     bar = Progress(duration, f"track {path.name}")
@@ -49,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
 
         r = _user_errors(lambda: render.render_track(
             path, args.video, duration=duration, camera=args.video_camera or DEFAULT_CAMERA,
-            overwrite=True, progress=bar.update))["track"]
+            overwrite=True, progress=bar.update, guidance=args.guidance))["track"]
     else:
         r = run_track(path, duration=duration, guidance=args.guidance, progress=bar.update)
     bar.close()

@@ -35,14 +35,16 @@ import numpy as np
 
 from .. import taildrive
 from ..control import core
+from ..hydro_core import LAST_SIZE
 from ..model import euler_zyx as _euler_zyx
 from . import _ffi
 from ._ffi import available, mujoco_library
 
-__all__ = ["available", "run_samples", "step_times", "functions", "PARAMS", "SAMPLE", "RECORD", "MAX_ACTS",
+__all__ = ["available", "run_samples", "step_times", "functions", "PARAMS", "SAMPLE", "RECORD", "MAX_ACTS", "MAX_NQ",
            "LOST_TIME", "RESET"]
 
 MAX_ACTS = 8  # tail actuators the kernel drives
+MAX_NQ = 16  # qpos entries a record row holds (a robofish model has 13)
 _I, _F = np.int64, np.float64
 # What run_samples reads from and writes back into its one-row parameter array ("read/written": the
 # memory the stretch carries on; the rest is constant over a run).
@@ -50,8 +52,10 @@ PARAMS = np.dtype([
     # mjData byte offsets (data_field_offsets)
     ("time_offset_bytes", _I), ("qpos_offset", _I), ("ctrl_offset", _I), ("xmat_offset", _I),
     ("site_xpos_offset", _I),
-    # ids: the head body, the centre-of-buoyancy site and its object type (mjOBJ_SITE)
-    ("head", _I), ("cb_site", _I), ("objtype", _I),
+    # ids: the head body, the centre-of-buoyancy site and its object type (mjOBJ_SITE), the fin's trailing edge
+    ("head", _I), ("cb_site", _I), ("objtype", _I), ("te_site", _I),
+    ("nq", _I),  # qpos entries recorded
+    ("last_addr", _I),  # address of Hydro.last (float64): the fin read-out of the step's forward pass
     ("steps_per_sample", _I), ("record_every", _I),
     ("step", _I),  # physics steps taken since the run began (read/written)
     ("speed_count", _I), ("filter_count", _I),  # ring-buffer counters (read/written)
@@ -74,10 +78,12 @@ PARAMS = np.dtype([
 # bias fed forward (rad; 0 in set-point mode).
 SAMPLE = np.dtype([("t", _F), ("here", _F, 3), ("ahead", _F, 3), ("velocity", _F, 3), ("tangent", _F, 2),
                    ("setpoint", _F, 4), ("turn_ff", _F)])
-# One record row: t (s), position NED (m), euler (rad, yaw wrapped), u (m/s), command (4), ballast qpos (m, 2),
-# chain joint angles (rad, 4), drive (frequency Hz, amplitude scale).
-RECORD = np.dtype([("t", _F), ("position", _F, 3), ("euler", _F, 3), ("u", _F), ("command", _F, 4),
-                   ("ballast", _F, 2), ("joint_angles", _F, 4), ("drive", _F, 2)])
+# One record row: t (s), position NED (m), euler (rad, yaw wrapped), body velocity [u, v, w, p, q, r] (m/s, rad/s),
+# command (4), ballast qpos (m, 2), chain joint angles (rad, 4), drive (frequency Hz, amplitude scale), the fin's
+# trailing edge NED (m), the fin thrust (N) and qpos (its first PARAMS.nq entries).
+RECORD = np.dtype([("t", _F), ("position", _F, 3), ("euler", _F, 3), ("velocity", _F, 6), ("command", _F, 4),
+                   ("ballast", _F, 2), ("joint_angles", _F, 4), ("drive", _F, 2), ("tail_tip", _F, 3),
+                   ("fin_thrust", _F), ("qpos", _F, MAX_NQ)])
 # Return codes of run_samples besides the number of steps taken (>= 0).
 LOST_TIME, RESET = -1, -2
 
@@ -149,6 +155,8 @@ if _ffi.numba is not None:
         time = numba.carray(_ptr(d + p.time_offset_bytes), (1,), np.float64)
         ctrl = numba.carray(_ptr(_load(d + p.ctrl_offset)), (1 << 20,), np.float64)
         qpos = numba.carray(_ptr(_load(d + p.qpos_offset)), (1 << 20,), np.float64)
+        site_xpos = numba.carray(_ptr(_load(d + p.site_xpos_offset)), (1 << 20,), np.float64)
+        last = numba.carray(_ptr(p.last_addr), (LAST_SIZE,), np.float64)
         nb, every, nact = p.steps_per_sample, p.record_every, p.nact
         dt, offset = p.dt, p.time_offset
         vel = np.zeros(6)
@@ -231,7 +239,14 @@ if _ffi.numba is not None:
                     for i in range(3):
                         r.position[i] = st[i]
                         r.euler[i] = st[3 + i]
-                    r.u = st[6]
+                    # NED body frame: [u, v, w, p, q, r] = F [linear; angular] of the cb site, F = diag(1, -1, -1)
+                    r.velocity[0], r.velocity[1], r.velocity[2] = vel[3], -vel[4], -vel[5]
+                    r.velocity[3], r.velocity[4], r.velocity[5] = vel[0], -vel[1], -vel[2]
+                    te = 3 * p.te_site
+                    r.tail_tip[0], r.tail_tip[1], r.tail_tip[2] = site_xpos[te], -site_xpos[te + 1], -site_xpos[te + 2]
+                    r.fin_thrust = last[6]
+                    for i in range(p.nq):
+                        r.qpos[i] = qpos[i]
                     for c in range(4):
                         r.command[c] = rlc[c, 0]
                     r.command[1] = b

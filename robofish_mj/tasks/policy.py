@@ -25,6 +25,8 @@ from ..control.autopilot import Autopilot, AutopilotConfig, Command, Measurement
 from ..control.filters import AttitudeFilter
 from ..control.speed_map import speed_to_drive
 from ..control.tracking import track_config
+from ..model import snout_geometry
+from ..trajectory import Trajectory
 from .dive import Dive
 from .heading import Heading
 from .swim import Swim
@@ -96,42 +98,46 @@ def autopilot_policy(env, *, config: AutopilotConfig | None = None) -> Autopilot
     return AutopilotPolicy(env, config=config)
 
 
-def run(env, policy, *, max_steps: int | None = None) -> dict:
+def run(env, policy, *, max_steps: int | None = None) -> Trajectory:
     """Roll out one episode (reset to the last time step, or ``max_steps`` actions).
 
     Returns:
-        dict of arrays, one row per time step (n = actions + 1):
-        time (n,) s; position_ned (n, 3) m; euler (n, 3) rad [roll, pitch, yaw], yaw unwrapped;
-        velocity (n, 6) body [u, v, w, p, q, r]; reward (n,) (NaN at the first step);
-        action (n, na) the action taken at that step (NaN on the last row);
-        observations: {name: (n, ...)}; and the floats episode_return, wall_time_s.
+        A :class:`~robofish_mj.trajectory.Trajectory`, one sample per time step (n = actions + 1):
+        the common observations (NED, SI; yaw unwrapped), the fin's trailing edge and qpos (for
+        replay, ``robofish_mj.render.record_video``). ``extra``: reward (n,) (NaN at the first
+        step); action (n, na) the action taken at that step (NaN on the last row); ballast (n, 2) m;
+        observations {name: (n, ...)}; episode_return (float).
     """
     wall0 = time.perf_counter()
     ts = env.reset()
-    times, obs, rew, acts = [env.physics.time()], [ts.observation], [np.nan], []
+    physics = env.physics
+
+    def sample():
+        return physics.tail_tip_ned(), physics.data.qpos.copy()
+
+    times, obs, rew, acts, states = [physics.time()], [ts.observation], [np.nan], [], [sample()]
     steps = 0
     while not ts.last() and (max_steps is None or steps < max_steps):
         a = np.asarray(policy(ts), dtype=float)
         acts.append(a)
         ts = env.step(a)
         steps += 1
-        times.append(env.physics.time())
+        times.append(physics.time())
         obs.append(ts.observation)
         rew.append(float(ts.reward))
+        states.append(sample())
     na = int(np.prod(env.action_spec().shape))
     acts.append(np.full(na, np.nan))
     stacked = {k: np.array([o[k] for o in obs]) for k in obs[0]}
     euler = stacked["euler"].copy()
     euler[:, 2] = np.unwrap(euler[:, 2])
     reward = np.array(rew)
-    return {
-        "time": np.array(times),
-        "position_ned": stacked["position"],
-        "euler": euler,
-        "velocity": stacked["velocity"],
-        "reward": reward,
-        "action": np.array(acts),
-        "observations": stacked,
-        "episode_return": float(np.nansum(reward)),
-        "wall_time_s": time.perf_counter() - wall0,
-    }
+    p = physics.params
+    return Trajectory(
+        t=np.array(times), position_ned=stacked["position"], euler_ned=euler, velocity_body=stacked["velocity"],
+        joint_angles=stacked["joint_angles"], fin_thrust=stacked["fin_thrust"][:, 0],
+        tail_tip_ned=np.array([s[0] for s in states]), frequency=p.gait.frequency,
+        wall_time_s=time.perf_counter() - wall0, model="mujoco", qpos=np.array([s[1] for s in states]),
+        extra={"reward": reward, "action": np.array(acts), "ballast": stacked["ballast"], "observations": stacked,
+               "episode_return": float(np.nansum(reward))},
+        **snout_geometry(p))
