@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..control.tracking import GUIDANCES
 from ._common import Progress, print_json, ranged_float
 from .render import DEFAULT_CAMERA, _user_errors, add_video_argument, check_video
 
@@ -26,7 +27,7 @@ def register(sub) -> None:
     p.add_argument("path", metavar="{p1,p2,PATH.csv}", help="p1, p2 or a CSV file with columns t,x,y,z")
     p.add_argument("--duration", type=ranged_float("--duration", 0.0, 3600.0, lo_open=True, unit="s"),
                    default=None, help="simulated seconds (default: the path's duration)")
-    p.add_argument("--guidance", choices=("ours", "paper"), default="ours",
+    p.add_argument("--guidance", choices=GUIDANCES, default=GUIDANCES[0],
                    help="ours (default): look-ahead, along-track speed law, path speed fed forward; "
                         "paper: the paper's Eq. 23 as it is")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")

@@ -104,7 +104,8 @@ def run(env, policy, *, max_steps: int | None = None) -> Trajectory:
     Returns:
         A :class:`~robofish_mj.trajectory.Trajectory`, one sample per time step (n = actions + 1):
         the common observations (NED, SI; yaw unwrapped), the fin's trailing edge and qpos (for
-        replay, ``robofish_mj.render.record_video``). ``extra``: reward (n,) (NaN at the first
+        replay, ``robofish_mj.render.record_video``); ``frequency`` is the gait's nominal tail-beat
+        frequency (the cycles ``summary`` averages over). ``extra``: reward (n,) (NaN at the first
         step); action (n, na) the action taken at that step (NaN on the last row); ballast (n, 2) m;
         observations {name: (n, ...)}; episode_return (float).
     """
