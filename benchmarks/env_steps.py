@@ -25,63 +25,15 @@ import argparse
 import copy
 import os
 import statistics
-import time
 
 import mujoco
-import numpy as np
 
 from robofish_mj import tasks
-
-ACTION = np.array([1.0, 0.0, 0.0, 0.0])
-
+from robofish_mj.commands.bench import block_wall, env_record, env_wall, loop_wall  # also robofish bench's
 
 def _load(name: str, seconds: float, legacy: bool = True):
     kw = {"random": 0, **({"path": "p2"} if name == "track" else {})}
     return tasks.load(name, kw, {"time_limit": seconds, "legacy_step": legacy})
-
-
-def record(env, nsteps: int):
-    """(initial MjData copy, (nsteps * n_sub, nu) ctrl rows the env applied) of one fixed-action episode."""
-    env.reset()
-    data0 = copy.copy(env.physics.data.ptr)
-    rows = []
-    for _ in range(nsteps):
-        env.step(ACTION)
-        rows.append(np.array(env.task._plan))
-    return data0, np.concatenate(rows)
-
-
-def env_wall(env, nsteps: int) -> float:
-    """Wall seconds of nsteps env.step(ACTION) from a reset."""
-    env.reset()
-    t0 = time.perf_counter()
-    for _ in range(nsteps):
-        env.step(ACTION)
-    return time.perf_counter() - t0
-
-
-def loop_wall(m, data0, plan: np.ndarray) -> float:
-    """Wall seconds of mj_step per physics step from a copy of data0, ctrl = plan[i] before step i."""
-    d = copy.copy(data0)
-    ctrl = d.ctrl
-    t0 = time.perf_counter()
-    for row in plan:
-        ctrl[:] = row
-        mujoco.mj_step(m, d)
-    return time.perf_counter() - t0
-
-
-def block_wall(m, data0, plan: np.ndarray, n_sub: int) -> float:
-    """Wall seconds of mj_step(m, d, n_sub) per control step, the rows written from C (BlockControl)."""
-    from robofish_mj.native.block import BlockControl
-
-    d = copy.copy(data0)
-    with BlockControl(m, d, np.arange(m.nu), max_rows=n_sub) as block:
-        t0 = time.perf_counter()
-        for k in range(0, plan.shape[0], n_sub):
-            block.arm(d.time, plan[k:k + n_sub])
-            mujoco.mj_step(m, d, n_sub)
-        return time.perf_counter() - t0
 
 
 def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, autopilot: bool = False) -> dict:
@@ -89,7 +41,7 @@ def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, aut
     m = env.physics.model.ptr
     n_sub = int(round(env.control_timestep() / m.opt.timestep))
     nsteps = int(round(seconds / env.control_timestep()))
-    data0, plan = record(env, nsteps)
+    data0, plan = env_record(env, nsteps)
     # the recorded rows reproduce the env's trajectory (same physics work in every row)
     d = copy.copy(data0)
     for row in plan:

@@ -134,6 +134,33 @@ def test_bench_realtime_reports_consistent_numbers():
     if native.available():
         assert rt["physics_factor"] > 0.0
         assert rt["overhead"] == pytest.approx(rt["physics_factor"] / rt["factor"] - 1.0)
+    assert rt["bare_factor"] > 0.0 and rt["x_bare"] == pytest.approx(rt["factor"] / rt["bare_factor"])
+
+
+def test_bench_env_rate_compares_the_env_with_its_own_physics():
+    """robofish bench's env entry: the recorded control rows reproduce the env's run (the physics it is
+    compared with does the same work), and the ratios are env / physics per round. Structure only."""
+    import copy
+
+    import mujoco
+
+    from robofish_mj import native, tasks
+    from robofish_mj.commands import bench
+
+    env = tasks.load("swim", {"random": 0}, {"time_limit": 0.2})
+    try:
+        data0, plan = bench.env_record(env, 20)
+        d = copy.copy(data0)
+        for row in plan:
+            d.ctrl[:] = row
+            mujoco.mj_step(env.physics.model.ptr, d)
+        np.testing.assert_allclose(d.qpos, env.physics.data.ptr.qpos, atol=1e-9)
+    finally:
+        env.close()
+    e = bench.env_rate("swim", 0.2, repeats=2)
+    assert e["n_sub"] == 10 and e["env_steps_per_s"] > 0.0
+    assert set(e["ratio"]) == ({"loop", "block"} if native.available() else {"loop"})
+    assert all(v > 0.0 for v in e["ratio"].values())
 
 
 # --- step and track ---------------------------------------------------------------

@@ -9,14 +9,16 @@ Measures, on the default fish (same model, same integrator for every rate):
   the autopilot (``robofish_mj.experiments.run_track``; compiled loop with numba), and
   what the physics alone gives at P2's swimming speed;
 * batch scaling: a batch of fish through ``robofish_mj.openloop``'s rollout on 1 and N threads;
+* the dm-control env's step rate with a fixed action against its physics' own (:func:`env_rate`);
 * frame time of a 640x480 render (``robofish_mj.render``), skipped with a note
   when it or an OpenGL context is unavailable.
 
 JSON keys (``--json``): machine {cpu, cores}, integrator, timestep_s,
 step_rate {bare, python, native} (steps/s), ratio {python, native} (to bare),
 native_compile_s, realtime {mode, sim_s, wall_s, setup_s, factor, factors, factor_with_setup,
-physics_factor, overhead}, batch {nfish, threads,
-steps_per_s_1, steps_per_s_n, speedup}, render {ms_per_frame} or {skipped: reason}.
+bare_factor, x_bare, physics_factor, overhead}, batch {nfish, threads, steps_per_s_1, steps_per_s_n,
+speedup}, env {task, sim_s, n_sub, env_steps_per_s, physics_steps_per_s {loop, block}, ratio {loop,
+block}}, render {ms_per_frame} or {skipped: reason}.
 """
 
 from __future__ import annotations
@@ -132,7 +134,9 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
     gives at that speed, measured between the runs (best of ``repeats``): native-hydrodynamics steps of
     the open-loop gait at P2's speed (0.4 m/s), from a state already swimming, through ``mujoco.rollout``
     (no Python per step). A reference, not a strict bound (another trajectory; ``overhead`` =
-    physics_factor / factor - 1 can come out slightly negative).
+    physics_factor / factor - 1 can come out slightly negative). ``bare_factor`` is bare MuJoCo
+    (the default fish, no callback, its forward gait through ``mujoco.rollout``) alternated with the
+    runs, best of ``repeats``, and ``x_bare`` = factor / bare_factor.
     """
     from .. import hydro, native
     from ..control.speed_map import speed_to_drive
@@ -153,19 +157,116 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
                 states, _ = rollout.rollout(m, mujoco.MjData(m), state, ctrl[:4000])
                 return _rollout_rate(m, states[0, -1], ctrl[4000:], repeats=1) * p.timestep
 
-    factors, physics_rates, setup, wall = [], [], None, None
+    mb, pb, state_b, ctrl_b = _rollout_setup(nstep=5000)  # bare MuJoCo: the default fish, no callback
+    factors, physics_rates, bare, setup, wall = [], [], [], None, None
     for _ in range(max(1, int(repeats))):
         res = run_track("p2", duration=duration)
         setup = res.setup_time_s if setup is None else setup
         factors.append(duration / res.wall_time_s)
         wall = res.wall_time_s if wall is None else min(wall, res.wall_time_s)
+        bare.append(_rollout_rate(mb, state_b, ctrl_b, repeats=1) * pb.timestep)
         if physics is not None:
             physics_rates.append(physics())
     out = {"mode": "closed-loop P2 (experiments.run_track)", "sim_s": duration, "wall_s": wall, "setup_s": setup,
-           "factor": max(factors), "factors": factors, "factor_with_setup": duration / (wall + setup)}
+           "factor": max(factors), "factors": factors, "factor_with_setup": duration / (wall + setup),
+           "bare_factor": max(bare), "x_bare": max(factors) / max(bare)}
     if physics_rates:
         out["physics_factor"] = max(physics_rates)
         out["overhead"] = out["physics_factor"] / out["factor"] - 1.0
+    return out
+
+
+ENV_ACTION = np.array([1.0, 0.0, 0.0, 0.0])  # the gait at drive 1, no turn, ballast neutral
+
+
+def env_record(env, nsteps: int):
+    """(a copy of the MjData after reset, (nsteps * n_sub, nu) ctrl rows the env applied) of one
+    episode of ``nsteps`` ``env.step(ENV_ACTION)``."""
+    import copy
+
+    env.reset()
+    data0 = copy.copy(env.physics.data.ptr)
+    rows = []
+    for _ in range(nsteps):
+        env.step(ENV_ACTION)
+        rows.append(np.array(env.task._plan))
+    return data0, np.concatenate(rows)
+
+
+def env_wall(env, nsteps: int) -> float:
+    """Wall seconds of ``nsteps`` ``env.step(ENV_ACTION)`` from a reset."""
+    env.reset()
+    t0 = time.perf_counter()
+    for _ in range(nsteps):
+        env.step(ENV_ACTION)
+    return time.perf_counter() - t0
+
+
+def loop_wall(m, data0, plan: np.ndarray) -> float:
+    """Wall seconds of one ``mj_step`` per physics step from a copy of data0, ctrl = plan[i] before step i."""
+    import copy
+
+    import mujoco
+
+    d = copy.copy(data0)
+    ctrl = d.ctrl
+    t0 = time.perf_counter()
+    for row in plan:
+        ctrl[:] = row
+        mujoco.mj_step(m, d)
+    return time.perf_counter() - t0
+
+
+def block_wall(m, data0, plan: np.ndarray, n_sub: int) -> float:
+    """Wall seconds of ``mj_step(m, d, n_sub)`` per control step, the rows written from C
+    (``native.block.BlockControl``: no Python per physics step)."""
+    import copy
+
+    import mujoco
+
+    from ..native.block import BlockControl
+
+    d = copy.copy(data0)
+    with BlockControl(m, d, np.arange(m.nu), max_rows=n_sub) as block:
+        t0 = time.perf_counter()
+        for k in range(0, plan.shape[0], n_sub):
+            block.arm(d.time, plan[k:k + n_sub])
+            mujoco.mj_step(m, d, n_sub)
+        return time.perf_counter() - t0
+
+
+def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict:
+    """The dm-control env's step rate with a fixed action against its physics' own.
+
+    The env (``tasks.load(task)``) steps ``seconds`` of ``ENV_ACTION``; its physics alone steps the
+    same model, hydrodynamics, initial state and control rows (recorded from the env) for the same
+    simulated time, once in a Python loop of ``mj_step`` and once as ``mj_step(m, d, n_sub)`` per
+    control step (``block``). Rounds alternate; medians of the per-round ratios env / physics
+    (= physics wall / env wall, the same simulated time).
+    """
+    import statistics
+
+    from .. import native, tasks
+
+    env = tasks.load(task, {"random": 0, **({"path": "p2"} if task == "track" else {})}, {"time_limit": seconds})
+    try:
+        m = env.physics.model.ptr
+        n_sub = int(round(env.control_timestep() / m.opt.timestep))
+        nsteps = int(round(seconds / env.control_timestep()))
+        data0, plan = env_record(env, nsteps)
+        rounds = []
+        for _ in range(max(1, int(repeats))):
+            r = {"env": env_wall(env, nsteps), "loop": loop_wall(m, data0, plan)}
+            if native.available():
+                r["block"] = block_wall(m, data0, plan, n_sub)
+            rounds.append(r)
+    finally:
+        env.close()
+    env_s = statistics.median(r["env"] for r in rounds)
+    out = {"task": task, "sim_s": seconds, "n_sub": n_sub, "env_steps_per_s": nsteps / env_s,
+           "physics_steps_per_s": {k: nsteps * n_sub / statistics.median(r[k] for r in rounds)
+                                   for k in rounds[0] if k != "env"}}
+    out["ratio"] = {k: statistics.median(r[k] / r["env"] for r in rounds) for k in rounds[0] if k != "env"}
     return out
 
 
@@ -195,7 +296,7 @@ def frame_time(nframes: int = 20) -> dict:
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("bench", help="step rates, real-time factor, batch scaling, frame time",
+    parser = subparsers.add_parser("bench", help="step rates, real-time factor, batch scaling, env rate, frame time",
                                    description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--quick", action="store_true", help="shorter runs (noisier numbers)")
@@ -210,6 +311,7 @@ def run(args: argparse.Namespace) -> int:
     res.update(step_rates(nstep=2000 if quick else 5000, repeats=2 if quick else 3))
     res["realtime"] = realtime(10.0 if quick else 64.0, repeats=1 if quick else 3)
     res["batch"] = batch_scaling(nthread=args.threads, nstep=1000 if quick else 2000)
+    res["env"] = env_rate("swim", 1.0 if quick else 3.0, repeats=2 if quick else 3)
     res["render"] = frame_time(5 if quick else 20)
     if args.json:
         _common.print_json(res)
@@ -229,12 +331,19 @@ def run(args: argparse.Namespace) -> int:
     print(f"real-time factor, {rt['mode']}: {rt['factor']:.1f}x, best of {len(rt['factors'])} "
           f"({rt['sim_s']:g} s in {rt['wall_s']:.2f} s; "
           f"{rt['factor_with_setup']:.1f}x with the {rt['setup_s']:.2f} s set-up)")
+    print(f"  = {rt['x_bare']:.2f}x bare MuJoCo ({rt['bare_factor']:.1f}x real time: the default fish, no callback, "
+          f"alternated with the runs)")
     if "physics_factor" in rt:
         print(f"  physics alone at P2's speed: {rt['physics_factor']:.1f}x real time "
               f"(the closed loop's control: {100 * rt['overhead']:+.0f} % on top)")
     b = res["batch"]
     print(f"batch of {b['nfish']} fish: {b['steps_per_s_1']:.0f} steps/s on 1 thread, "
           f"{b['steps_per_s_n']:.0f} on {b['threads']} ({b['speedup']:.2f}x)")
+    e = res["env"]
+    physics = ", ".join(f"{e['ratio'][k]:.2f}x its physics stepped {'per step in Python' if k == 'loop' else 'in blocks'} "
+                        f"({e['physics_steps_per_s'][k]:.0f} steps/s)" for k in e["ratio"])
+    print(f"dm-control env ({e['task']}, fixed action): {e['env_steps_per_s']:.0f} env steps/s of {e['n_sub']} "
+          f"physics steps; {physics}")
     r = res["render"]
     print(f"frame time 640x480: {r['ms_per_frame']:.1f} ms" if "ms_per_frame" in r else f"frame time: skipped ({r['skipped']})")
     return 0
