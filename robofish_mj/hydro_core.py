@@ -149,26 +149,47 @@ def added_mass_core(jacp, jacr, jacp_dot, jacr_dot, xmat, mass, inertia, qvel, k
         f: (nv,) generalised force, added to in place.
     """
     nv = qvel.shape[0]
-    # B = R^T J: the Jacobians in body axes (xmat row-major: R[r, c] = xmat[3 r + c])
+    # Only the dofs that move the point have nonzero Jacobian columns (its body's ancestors): the
+    # sums below run over those (nz), which leaves every result as it is.
+    nz = np.zeros(nv, dtype=np.int64)
+    n = 0
+    for j in range(nv):
+        if (jacp[0, j] != 0.0 or jacp[1, j] != 0.0 or jacp[2, j] != 0.0 or jacr[0, j] != 0.0 or jacr[1, j] != 0.0
+                or jacr[2, j] != 0.0 or jacp_dot[0, j] != 0.0 or jacp_dot[1, j] != 0.0 or jacp_dot[2, j] != 0.0
+                or jacr_dot[0, j] != 0.0 or jacr_dot[1, j] != 0.0 or jacr_dot[2, j] != 0.0):
+            nz[n] = j
+            n += 1
+    # The point's velocities and the dJ qvel terms in world axes first (J qvel), then in body axes
+    # (R^T): v, w (m/s, rad/s), ab = R^T dJ_p qvel (m/s^2), alb = R^T dJ_r qvel (rad/s^2). Loops, not
+    # matrix products: compiled, they leave out BLAS calls on 3 x nv matrices.
+    s = np.zeros((8, 3))  # rows: J_p qvel, J_r qvel, dJ_p qvel, dJ_r qvel (world); v, w, ab, alb (body)
+    for r in range(3):
+        for k in range(n):
+            j = nz[k]
+            q = qvel[j]
+            s[0, r] += jacp[r, j] * q
+            s[1, r] += jacr[r, j] * q
+            s[2, r] += jacp_dot[r, j] * q
+            s[3, r] += jacr_dot[r, j] * q
+    for c in range(3):  # xmat row-major: R[r, c] = xmat[3 r + c]
+        x0, x1, x2 = xmat[c], xmat[3 + c], xmat[6 + c]
+        for k in range(4):
+            s[4 + k, c] = x0 * s[k, 0] + x1 * s[k, 1] + x2 * s[k, 2]
+    v, w, ab, alb = s[4], s[5], s[6], s[7]
+    # B = R^T J: the Jacobians in body axes, for the mass-matrix term and the generalised force
     Bp = np.zeros((3, nv))
     Br = np.zeros((3, nv))
-    Bpd = np.zeros((3, nv))
-    Brd = np.zeros((3, nv))
     for c in range(3):
-        for r in range(3):
-            x = xmat[3 * r + c]
-            for j in range(nv):
-                Bp[c, j] += x * jacp[r, j]
-                Br[c, j] += x * jacr[r, j]
-                Bpd[c, j] += x * jacp_dot[r, j]
-                Brd[c, j] += x * jacr_dot[r, j]
-    v = Bp @ qvel  # body-frame velocity of the point (m/s)
-    w = Br @ qvel  # body-frame angular velocity (rad/s)
-    ab = Bpd @ qvel  # R^T dJ_p qvel (m/s^2)
-    alb = Brd @ qvel  # R^T dJ_r qvel (rad/s^2)
-    # implicit part: A += B_p^T M_A B_p + B_r^T I_A B_r (lower triangle)
-    for i in range(nv):
-        for j in range(i + 1):
+        x0, x1, x2 = xmat[c], xmat[3 + c], xmat[6 + c]
+        for k in range(n):
+            j = nz[k]
+            Bp[c, j] = x0 * jacp[0, j] + x1 * jacp[1, j] + x2 * jacp[2, j]
+            Br[c, j] = x0 * jacr[0, j] + x1 * jacr[1, j] + x2 * jacr[2, j]
+    # implicit part: A += B_p^T M_A B_p + B_r^T I_A B_r (lower triangle; nz is ascending, so j <= i)
+    for a in range(n):
+        i = nz[a]
+        for b in range(a + 1):
+            j = nz[b]
             A[i, j] += (mass[0] * Bp[0, i] * Bp[0, j] + mass[1] * Bp[1, i] * Bp[1, j] + mass[2] * Bp[2, i] * Bp[2, j]
                         + inertia[0] * Br[0, i] * Br[0, j] + inertia[1] * Br[1, i] * Br[1, j]
                         + inertia[2] * Br[2, i] * Br[2, j])
@@ -191,7 +212,8 @@ def added_mass_core(jacp, jacr, jacp_dot, jacr_dot, xmat, mass, inertia, qvel, k
         T0 -= v[1] * p2 - v[2] * p1 + w[1] * L2 - w[2] * L1
         T1 -= v[2] * p0 - v[0] * p2 + w[2] * L0 - w[0] * L2
         T2 -= v[0] * p1 - v[1] * p0 + w[0] * L1 - w[1] * L0
-    for j in range(nv):
+    for k in range(n):
+        j = nz[k]
         f[j] += Bp[0, j] * F0 + Bp[1, j] * F1 + Bp[2, j] * F2 + Br[0, j] * T0 + Br[1, j] * T1 + Br[2, j] * T2
 
 
