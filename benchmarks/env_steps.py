@@ -27,6 +27,7 @@ import os
 import statistics
 
 import mujoco
+import numpy as np
 
 from robofish_mj import tasks
 from robofish_mj.commands.bench import block_wall, env_record, env_wall, loop_wall  # also robofish bench's

@@ -190,6 +190,7 @@ class ClosedLoop:
         nb = int(round(self.config.sample_time / self._dt))  # physics steps per autopilot sample
         acts = self._servo_ids + self._motor_ids
         with plant:
+            plant.forward()  # the read-outs of the first row (fin thrust) with the hydrodynamics installed
             why = self.compiled_refusal(record_every) if native else None
             compiled = _CompiledStretch(self, nb, record_every, acts) if native and why is None else None
             setup = time.perf_counter() - wall0

@@ -69,7 +69,7 @@ def beat_average(t: np.ndarray, y: np.ndarray, window: float = BEAT_WINDOW) -> n
 
 
 def beat_mean(t: np.ndarray, y: np.ndarray, frequency_Hz: np.ndarray) -> np.ndarray:
-    """Centred mean of y (n,) over one tail beat of the commanded frequency f(t) (Hz, (n,), e.g. ``rec["drive"][:, 0]``).
+    """Centred mean of y (n,) over one tail beat of the commanded frequency f(t) (Hz, (n,), e.g. ``traj.extra["drive"][:, 0]``).
 
     The beat phase is phi(t) = int f dt (turns); sample i's value is the time mean of y over the stretch
     where phi lies within half a turn of phi(t_i), so the beat and its harmonics cancel at any frequency,

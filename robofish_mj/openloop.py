@@ -137,8 +137,8 @@ class OpenLoop:
 
     Use as a context manager (it installs the hydrodynamics for its model).
     ``step()`` advances one step; ``advance_to(t)`` steps until simulated time t;
-    functions in ``on_step`` are called after every step with this object, so a
-    recorder and a video writer can share one run.
+    functions in ``on_step`` are called after every step with this object (the
+    recorder of :func:`simulate`'s stepped path is one).
 
     Attributes:
         model, data: the MjModel and MjData.

@@ -543,6 +543,10 @@ def record_video(
     duration = check_range("duration", span if duration is None else duration, 0.0, 3600.0, lo_open=span > 0,
                            unit="s")
     fps = check_range("fps", fps, 1.0, 240.0, unit="frames/s")
+    spacing = float(np.max(np.diff(t))) if t.size > 1 else 0.0  # a run's last sample can fall short of its end
+    if duration > span + 0.5 / fps + spacing + 1e-9:
+        raise ValueError(f"duration {duration:g} s is longer than the record ({span:g} s); give at most {span:g} s "
+                         "or record a longer run")
     w, h = (renderer.width, renderer.height) if renderer is not None else (width, height)
     if w % 2 or h % 2:
         raise ValueError(f"video width and height must be even (H.264 4:2:0), got {w}x{h}")
@@ -568,6 +572,14 @@ def record_video(
                 if progress is not None:
                     progress(float(frame_t[k] - t[0]))
     return nframe
+
+
+def _two_stages(progress: Callable[[float], None] | None, duration: float):
+    """Callbacks (simulation, frames) that fill one progress bar of ``duration`` s: the first half
+    follows the simulated time of the run, the second the frames replayed (each gets 0..duration)."""
+    if progress is None:
+        return None, None
+    return (lambda t: progress(0.5 * min(t, duration))), (lambda t: progress(0.5 * (duration + min(t, duration))))
 
 
 def render_swim(
@@ -599,7 +611,7 @@ def render_swim(
         duration: simulated time (s), 0 < duration <= 3600.
         out_path: .mp4 (video) or .png (last frame).
         fps, width, height, camera, path_ned, trail, overwrite, progress, show_hydro: as :func:`record_video`
-            (``progress`` follows the frames written).
+            (``progress``: the bar's first half follows the simulation, the second the frames).
         record_every: physics steps per recorded sample (a frame shows the nearest one).
 
     Returns:
@@ -625,7 +637,8 @@ def render_swim(
     m = fishmodel.load(p)
     # the renderer first: a missing GL library is reported before the swim is simulated
     with FrameRenderer(m, width=width, height=height, camera=camera, show_hydro=show_hydro) as fr:
-        traj = simulate(p, gait=gait, duration=duration, record_every=record_every)
+        sim_progress, frame_progress = _two_stages(progress, duration)
+        traj = simulate(p, gait=gait, duration=duration, record_every=record_every, progress=sim_progress)
         if still:
             import mediapy
 
@@ -637,7 +650,7 @@ def render_swim(
             frames = 1
         else:
             frames = record_video(m, traj, out, duration=duration, fps=fps, path_ned=path_ned, trail=trail,
-                                  overwrite=True, progress=progress, renderer=fr)
+                                  overwrite=True, progress=frame_progress, renderer=fr)
     return {
         "path": str(out),
         "frames": frames,
@@ -675,7 +688,7 @@ def render_track(
         out_path: the .mp4 to write (atomically).
         duration: simulated seconds (default: the path's).
         fps, width, height, camera, overwrite, progress, show_hydro: as :func:`record_video`
-            (``progress`` follows the frames written).
+            (``progress``: the bar's first half follows the simulation, the second the frames).
         params: the fish (default DEFAULT). guidance: as for ``run_track`` (default "ours").
         record_every: physics steps per recorded sample.
 
@@ -694,7 +707,9 @@ def render_track(
 
     m = fishmodel.load((params or DEFAULT).replace(gait__ramp_time=0.0))
     with FrameRenderer(m, width=width, height=height, camera=camera, show_hydro=show_hydro) as fr:
-        result = run_track(pth, duration=dur, params=params, guidance=guidance, record_every=record_every)
+        sim_progress, frame_progress = _two_stages(progress, dur)
+        result = run_track(pth, duration=dur, params=params, guidance=guidance, record_every=record_every,
+                           progress=sim_progress)
         frames = record_video(m, result.trajectory, out, duration=dur, fps=fps, path_ned=reference, trail=True,
-                              overwrite=True, progress=progress, renderer=fr)
+                              overwrite=True, progress=frame_progress, renderer=fr)
     return {"path": str(out), "frames": frames, "duration_s": dur, "fps": fps, "track": result}

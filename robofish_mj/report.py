@@ -111,7 +111,7 @@ def run_all(plan: Plan, *, params=None, stage: Callable[[str, float], Callable[[
     """Run every experiment. Returns (results: JSON-ready numbers, series: arrays for the figures).
 
     ``stage(label, total_seconds)`` may return a progress callback for each run.
-    With ``video_dir``, the P1 and P2 tracking runs are rendered as they run
+    With ``video_dir``, the P1 and P2 tracking runs are replayed into videos
     (``video_dir/p1.mp4``, ``p2.mp4``): the videos show the runs of Table 3.
     """
     from . import experiments, openloop

@@ -85,10 +85,12 @@ class Trajectory:
 
     def select(self, mask: np.ndarray) -> "Trajectory":
         """The samples of ``mask`` (boolean (n,) or indices) as a new Trajectory; arrays in ``extra``
-        whose first axis runs over the samples are selected too, the rest is kept as it is."""
+        (and in dicts there) whose first axis runs over the samples are selected too, the rest is kept."""
         n = self.t.shape[0]
 
         def pick(v):
+            if isinstance(v, dict):
+                return {k: pick(x) for k, x in v.items()}
             return v[mask] if isinstance(v, np.ndarray) and v.ndim and v.shape[0] == n else v
 
         per_sample = {f.name: pick(getattr(self, f.name)) for f in fields(self) if f.name != "extra"}

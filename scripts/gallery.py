@@ -5,7 +5,7 @@ Usage:
 
 Writes robofish.png (the fish swimming forward, portrait camera, 640x480) and
 p2_strip.png (four frames of the closed-loop P2 run, path camera, reference
-path and trail drawn). Both come from one simulation each, as ``robofish render``.
+path and trail drawn). Both replay one simulation each, as ``robofish render``.
 """
 
 from __future__ import annotations
@@ -21,32 +21,32 @@ import numpy as np
 from robofish_mj.experiments import run_track
 from robofish_mj.control.paths import get_path
 from robofish_mj.outputs import write_atomic
-from robofish_mj.plant import FishState
+from robofish_mj import model as fishmodel
+from robofish_mj.params import DEFAULT
 
 STRIP_TIMES_S = (6.0, 20.0, 34.0, 48.0)
 
 
 def p2_strip(out: Path, *, width: int = 400, height: int = 300) -> None:
-    """Frames of P2 at STRIP_TIMES_S side by side (path camera, path and trail overlaid)."""
+    """Frames of P2 at STRIP_TIMES_S side by side (path camera, path and trail overlaid): the run's
+    recorded states nearest those times, replayed as ``render.record_video`` does."""
     import mediapy
+    import mujoco
 
     path = get_path("p2")
     reference = path.position(np.linspace(0.0, path.duration, 400))
+    traj = run_track(path, duration=max(STRIP_TIMES_S) + 0.1).trajectory
+    m = fishmodel.load(DEFAULT.replace(gait__ramp_time=0.0))
+    d = mujoco.MjData(m)
+    trail_every = np.arange(0, traj.t.size, max(1, int(round(0.25 / np.median(np.diff(traj.t))))))  # every 0.25 s
     frames = []
-
-    def drive(stepper) -> None:
-        reader = FishState(stepper.model)
-        trail = []
-        with render.FrameRenderer(stepper.model, width=width, height=height, camera="path") as fr:
-            t = 0.0
-            for t_frame in STRIP_TIMES_S:
-                while t < t_frame:
-                    t = min(t + 0.25, t_frame)
-                    stepper.advance_to(t)
-                    trail.append(reader.position_ned(stepper.data))
-                frames.append(fr.render(stepper.data, path_ned=reference, trail_ned=np.array(trail)))
-
-    run_track(path, duration=max(STRIP_TIMES_S) + 0.1, driver=drive)
+    with render.FrameRenderer(m, width=width, height=height, camera="path") as fr:
+        for t_frame in STRIP_TIMES_S:
+            i = int(np.argmin(np.abs(traj.t - t_frame)))
+            d.qpos[:] = traj.qpos[i]
+            mujoco.mj_forward(m, d)
+            trail = traj.position_ned[np.append(trail_every[trail_every < i], i)]
+            frames.append(fr.render(d, path_ned=reference, trail_ned=trail))
     with write_atomic(out) as tmp:
         mediapy.write_image(tmp, np.hstack(frames))
 

@@ -194,7 +194,21 @@ def test_record_video_replays_the_nearest_recorded_states(tmp_path, monkeypatch)
     np.testing.assert_array_equal(shown[-1][2], traj.position_ned[picks])
     with pytest.raises(ValueError, match="replays a Trajectory's qpos"):
         render.record_video(m, dataclasses.replace(traj, qpos=None), tmp_path / "w.mp4")
+    with pytest.raises(ValueError, match=r"duration 1 s is longer than the record \(0.399 s\)"):
+        render.record_video(m, traj, tmp_path / "w.mp4", duration=1.0)
     assert not (tmp_path / "w.mp4").exists()
+
+
+def test_video_progress_follows_the_run_then_the_frames(tmp_path):
+    """One bar for a video: its first half is the simulation's time, the second the frames'; it only goes
+    forward and ends within a frame of the whole."""
+    seen = []
+    render.render_swim(gait="forward", duration=0.5, out_path=tmp_path / "s.mp4", width=96, height=64,
+                       progress=seen.append)
+    assert seen == sorted(seen) and seen[0] >= 0.0
+    frames = seen[-15:]  # 15 frames: 0.5 x (0.5 s + k / 30 s)
+    np.testing.assert_allclose(frames, 0.5 * (0.5 + np.arange(15) / 30), atol=1e-12)
+    assert len(seen) > 15 and all(v <= 0.25 for v in seen[:-15])  # the simulation's half came first
 
 
 def test_png_still(tmp_path):

@@ -265,7 +265,7 @@ if _ffi.numba is not None:
     _ffi.drop_stale_cache(
         "robofish_native_loop.stamp",
         [_here / "loop_kernel.py", _here / "_ffi.py", _here.parent / "model.py", _here.parent / "control" / "core.py",
-         _here.parent / "taildrive.py"],
+         _here.parent / "taildrive.py", _here.parent / "hydro_core.py"],
         [wrap_scalar, tangent_core, pursuit_core, path_references_core, rlc_core, ring_push, ring_mean, unwrap_turns,
          remainder_2pi, turn_with_feedforward, euler_zyx, split_drive_core, drive_controls_core, ramp_core, _read_state, run_samples],
     )
