@@ -35,9 +35,14 @@ __all__ = ["CarpOutline", "CARP", "HYDRO_GROUP", "SKIN_GROUP", "add", "body_sect
 
 SKIN_GROUP = 2  # visible by default (menagerie's "visual" group)
 HYDRO_GROUP = 3  # the physics geometry: hidden by default, shown on request
-_RING = 28  # vertices around a cross-section (40 cost ~15 % more CPU a frame on llvmpipe, unseen at 640x480)
-_STATION_M = 0.003  # spacing of cross-sections along the body (m)
-_CAP_RINGS = 6  # rings of each joint cap
+# Mesh density. On llvmpipe the skin's cost is mostly per triangle, not per pixel (the fish covers
+# ~6 000 pixels of a 640x480 frame, yet at 160x120 it costs 0.6x as much): these are about half the
+# triangles of a smooth-looking skin, still smooth in the close "portrait" view (benchmarks/README.md).
+_RING = 20  # vertices around a cross-section
+_STATION_M = 0.005  # spacing of cross-sections along the body (m)
+_CAP_RINGS = 4  # rings of each joint cap
+_FIN_ROWS = {"dorsal": 16, "anal": 8, "paired": 8, "caudal": 25}  # outline rows of each fin's plate
+_EYE_SEGMENTS = (12, 3)  # an eye's dome: segments around, rings from its pole to its rim
 _TEXTURE_PX = (256, 128)  # skin texture, along the body x around it (pixels)
 
 
@@ -398,7 +403,7 @@ def _median_fin_rows(lay: _Layout, outline: CarpOutline) -> list:
     # dorsal: tall front ray, outline concave behind it; rooted inside the back
     a, b, hgt = outline.dorsal
     x0, x1 = float(lay.x(b)), float(lay.x(a))  # rows from the rear end forward (s = x increasing)
-    x = np.linspace(x0, x1, 32)
+    x = np.linspace(x0, x1, _FIN_ROWS["dorsal"])
     t = (x - x0) / (x1 - x0)  # 0 rear, 1 front
     height = lay.depth * hgt * (0.16 + 0.84 * t**2.5) * np.where(t > 0.9, np.sqrt(np.clip((1.0 - t) / 0.1, 0.05, 1.0)), 1.0)
     zc, _, h = sec(x)
@@ -407,7 +412,7 @@ def _median_fin_rows(lay: _Layout, outline: CarpOutline) -> list:
     # anal: short, hanging below the belly
     a, b, hgt = outline.anal
     x0, x1 = float(lay.x(b)), float(lay.x(a))
-    x = np.linspace(x0, x1, 14)
+    x = np.linspace(x0, x1, _FIN_ROWS["anal"])
     t = (x - x0) / (x1 - x0)
     height = lay.depth * hgt * (0.25 + 0.75 * t**1.5) * np.where(t > 0.85, np.sqrt(np.clip((1.0 - t) / 0.15, 0.05, 1.0)), 1.0)
     zc, _, h = sec(x)
@@ -446,7 +451,7 @@ def _paired_fins(lay: _Layout, outline: CarpOutline) -> list:
             qdir -= sdir * (qdir @ sdir)
             qdir /= np.linalg.norm(qdir)
             ndir = np.cross(sdir, qdir)
-            s = np.linspace(0.0, chord_len, 12)
+            s = np.linspace(0.0, chord_len, _FIN_ROWS["paired"])
             t = s / chord_len
             # a fan: narrow at the root, widest two thirds out, rounded tip
             half = 0.42 * chord_len * (0.12 + t**0.7) * np.sqrt(np.clip(1.0 - t**3, 0.0, 1.0)) + 1e-4
@@ -456,6 +461,42 @@ def _paired_fins(lay: _Layout, outline: CarpOutline) -> list:
     return out
 
 
+def _dome(centre: np.ndarray, radius: float, axis: np.ndarray):
+    """A low-poly spherical dome about ``axis`` (unit), a little more than a hemisphere, closed at its rim.
+
+    Stands in for a sphere that is half inside the head (an eye): only the outer side shows, and
+    MuJoCo draws a sphere with its ``quality`` facets (28 x 16 by default) however small it is.
+
+    Returns:
+        vertices (n, 3), faces (outward, counter-clockwise) and unit normals (n, 3) (m).
+    """
+    around, rings = _EYE_SEGMENTS
+    e1 = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    polar = np.linspace(0.0, 0.6 * np.pi, rings + 1)[1:]  # down to 108 deg from the pole
+    az = 2.0 * np.pi * np.arange(around) / around
+    dirs = (np.cos(polar)[:, None, None] * axis
+            + np.sin(polar)[:, None, None] * (np.cos(az)[None, :, None] * e1 + np.sin(az)[None, :, None] * e2))
+    dirs = np.vstack([axis[None], dirs.reshape(-1, 3), -axis[None]])  # pole, rings, inner point
+    verts = centre + radius * dirs
+    verts[-1] = centre  # the rim is closed by a fan to the centre, inside the head
+    j, j1 = np.arange(around), (np.arange(around) + 1) % around
+    ring = lambda k: 1 + k * around  # noqa: E731 - first vertex of ring k
+    faces = [np.stack([np.zeros(around, int), ring(0) + j, ring(0) + j1], -1)]
+    for k in range(rings - 1):
+        a, b, c, d = ring(k) + j, ring(k) + j1, ring(k + 1) + j, ring(k + 1) + j1
+        faces += [np.stack([a, c, b], -1), np.stack([b, c, d], -1)]
+    last = len(verts) - 1
+    faces.append(np.stack([np.full(around, last), ring(rings - 1) + j1, ring(rings - 1) + j], -1))
+    faces = np.concatenate(faces)
+    # counter-clockwise seen from outside: flip if the first face's normal points inwards
+    a, b, c = verts[faces[0]]
+    if np.cross(b - a, c - a) @ (a - centre) < 0:
+        faces = faces[:, ::-1]
+    return verts, faces, dirs
+
+
 def _caudal_fin(lay: _Layout, p: FishParams, outline: CarpOutline):
     """Forked caudal fin over the fin plate, (vertices, faces) in the fin body's frame."""
     length = p.geometry.link_lengths[4]
@@ -463,7 +504,7 @@ def _caudal_fin(lay: _Layout, p: FishParams, outline: CarpOutline):
     zc, _, h = (float(v) for v in lay.section(lay.x(1.0)))
     root = 0.9 * h
     notch = outline.fork_depth * length
-    z = np.linspace(-tip, tip, 41)
+    z = np.linspace(-tip, tip, _FIN_ROWS["caudal"])
     t = np.abs(z) / tip
     # trailing edge: from the notch out to the lobe tips, concave like a carp's deeply forked tail
     x_te = -(notch + (length - notch) * t**1.6)
@@ -532,7 +573,8 @@ def add(spec, params: FishParams | None = None, *, bodies, hidden, outline: Carp
         _set_texture(sand, _texture("sand"))
     skin = spec.add_material(name="carp_skin", specular=0.5, shininess=0.6, emission=0.15)
     skin.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "carp_skin"
-    spec.add_material(name="carp_fin", rgba=[0.80, 0.42, 0.20, 0.7], specular=0.3, shininess=0.4)
+    # opaque: translucent fins hardly showed (max 21/255 on a fin pixel) yet MuJoCo sorts and blends them
+    spec.add_material(name="carp_fin", rgba=[0.80, 0.42, 0.20, 1.0], specular=0.3, shininess=0.4)
     spec.add_material(name="carp_eye", rgba=[0.78, 0.62, 0.25, 1.0], specular=0.8, shininess=0.9)
     spec.add_material(name="carp_pupil", rgba=[0.02, 0.02, 0.03, 1.0], specular=1.0, shininess=1.0)
 
@@ -570,10 +612,16 @@ def add(spec, params: FishParams | None = None, *, bodies, hidden, outline: Carp
     r = 0.5 * diameter * lay.depth
     ez = zc + 0.3 * h
     ey = w * math.sqrt(1.0 - 0.09) - 0.45 * r
-    for side, tag in ((1.0, "port"), (-1.0, "starboard")):
-        iris = handles[0].add_geom(name=f"skin_eye_{tag}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0],
-                                   pos=[x, side * ey, ez], material="carp_eye")
-        _inert(iris)
-        pupil = handles[0].add_geom(name=f"skin_pupil_{tag}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.55 * r, 0, 0],
-                                    pos=[x, side * (ey + 0.55 * r), ez], material="carp_pupil")
-        _inert(pupil)
+    # both eyes' irises in one mesh, both pupils in another (one draw call per material)
+    iris, pupil = _Mesh(), _Mesh()
+    iris_n, pupil_n = [], []
+    for side in (1.0, -1.0):
+        for mesh, normals, centre, radius in ((iris, iris_n, [x, side * ey, ez], r),
+                                              (pupil, pupil_n, [x, side * (ey + 0.55 * r), ez], 0.55 * r)):
+            v, f, n = _dome(np.array(centre), radius, np.array([0.0, side, 0.0]))
+            mesh.add(v, f)
+            normals.append(n)
+    for mesh, normals, name, material in ((iris, iris_n, "skin_eyes", "carp_eye"),
+                                          (pupil, pupil_n, "skin_pupils", "carp_pupil")):
+        v, f, _ = mesh.arrays()
+        _add_mesh_geom(spec, handles[0], name, v, f, None, material, [0, 0, 0], np.concatenate(normals))

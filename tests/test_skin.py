@@ -46,7 +46,7 @@ def test_skin_is_massless_and_contact_free(models):
         assert np.array_equal(getattr(m, field), getattr(bare, field)), field
     assert m.nv == bare.nv and m.nbody == bare.nbody
     added = _skin_geoms(m)
-    # four hull pieces, the fins on the links they sit over, the caudal fin, two eyes with pupils
+    # four hull pieces, the fins on the links they sit over, the caudal fin, the eyes and the pupils
     assert len(added) >= 4 + 1 + 4 and m.ngeom == bare.ngeom + len(added)
     assert {f"skin_{b}" for b in fishmodel.HULL_BODIES} <= {_name(m, i) for i in added}
     for i in added:
@@ -156,6 +156,31 @@ def test_frame_differs_from_skinless(models):
             imgs[with_skin] = fr.render(_posed(m)).astype(int)
     changed = np.abs(imgs[True] - imgs[False]).sum(axis=2) > 40
     assert changed.mean() > 0.01, f"only {changed.mean():.3%} of the pixels changed"
+
+
+def test_light_meshes_draw_what_a_fine_skin_draws(models, monkeypatch):
+    """The skin's meshes are coarse (their triangle count is what a frame costs on llvmpipe); a skin
+    built 3.7x as finely, with eyes as finely divided as MuJoCo's spheres, draws nearly the same
+    640x480 frames: mean |difference| under 0.1 of 255 and under 0.1 % of the pixels off by more
+    than 24 (only silhouette pixels move), and the pupils still show."""
+    m = models[True]
+    monkeypatch.setattr(skin, "_RING", 40)
+    monkeypatch.setattr(skin, "_STATION_M", 0.0025)
+    monkeypatch.setattr(skin, "_CAP_RINGS", 8)
+    monkeypatch.setattr(skin, "_FIN_ROWS", {k: 2 * v - 1 for k, v in skin._FIN_ROWS.items()})
+    monkeypatch.setattr(skin, "_EYE_SEGMENTS", (28, 8))
+    fine = fishmodel.load()
+    assert sum(fine.mesh_facenum) > 3 * sum(m.mesh_facenum)
+    for cam in ("tracking", "portrait"):
+        img = {}
+        for key, mm in (("coarse", m), ("fine", fine)):
+            with render.FrameRenderer(mm, camera=cam) as fr:
+                img[key] = fr.render(_posed(mm)).astype(int)
+        diff = np.abs(img["coarse"] - img["fine"])
+        off = (diff.max(axis=2) > 24).mean()
+        assert diff.mean() < 0.1 and off < 0.001, f"{cam}: mean {diff.mean():.3f}, {off:.3%} of the pixels off by > 24"
+        pupil = {k: int((v.max(axis=2) < 40).sum()) for k, v in img.items()}  # near-black: only the pupils are
+        assert pupil["fine"] >= 4 and pupil["coarse"] >= 0.6 * pupil["fine"], f"{cam}: pupil pixels {pupil}"
 
 
 def test_show_hydro_draws_the_ellipsoids_inside_a_see_through_skin(models):
