@@ -620,3 +620,73 @@ def test_tracking_configurations():
     assert tracking.track_config(base).v_max == 0.3
     with pytest.raises(ValueError, match="guidance must be one of ours, paper; got 'pure'"):
         tracking.guidance_config("pure")
+
+
+# --- the NumPy array laws equal their scalar cores elementwise -------------------------------
+def _edge_angles(rng, n):
+    """Random angles over several turns plus the branch edges of the wrap (+-pi, +-3 pi, 0, -0)."""
+    edges = np.array([math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0, -0.0, np.nextafter(-math.pi, 0.0),
+                      np.nextafter(math.pi, 4.0), 1e-300, -1e-300])
+    return np.concatenate([rng.uniform(-20.0, 20.0, n), edges])
+
+
+def test_array_laws_equal_the_scalar_cores():
+    """wrap bit for bit; the atan2 laws to 1e-15 (NumPy's arctan2 and hypot round differently from math's
+    in the last bit on ~7 % and ~0.6 % of random inputs)."""
+    from robofish_mj.control import arrays, core
+
+    rng = np.random.default_rng(7)
+    a = _edge_angles(rng, 2000)
+    np.testing.assert_array_equal(arrays.wrap_array(a), [core.wrap_scalar(float(x)) for x in a])
+    d = rng.normal(size=(2000, 3))
+    d[:5] = [(0, 0, 0), (0, 0, 1), (-1, 0, 0), (0, -0.0, 0), (1e-320, 0, -1)]
+    psi, theta = arrays.tangent_array(d[:, 0], d[:, 1], d[:, 2])
+    want = np.array([core.tangent_core(*map(float, row)) for row in d])
+    np.testing.assert_allclose(np.column_stack([psi, theta]), want, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(np.signbit(theta[:5]), np.signbit(want[:5, 1]))  # -0.0 where the core gives it
+    p, q = rng.normal(size=(2000, 3)), rng.normal(size=(2000, 3))
+    q[:20] = p[:20] + rng.normal(scale=1e-4, size=(20, 3))  # some within min_distance
+    for use in (False, True):
+        got = np.column_stack(arrays.pursuit_array(p, q, 4.0, 0.45, use, 0.1, 3.5, 1e-3))
+        want = np.array([core.pursuit_core(*p[i], *q[i], 4.0, 0.45, use, 0.1, 3.5, 1e-3) for i in range(len(p))])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+    assert np.any(np.linalg.norm(q - p, axis=1) < 1e-3)  # the coincident branch is exercised
+
+
+@pytest.mark.parametrize("wrap, rate_step", [(False, -1.0), (True, 0.05), (False, 0.0)])
+def test_rlc_array_equals_rlc_core_bit_for_bit(wrap, rate_step):
+    from robofish_mj.control import arrays, core
+
+    rng = np.random.default_rng(3)
+    n = 3000
+    u_prev = rng.uniform(-1.5, 1.5, n)
+    e_prev = rng.uniform(-4.0, 4.0, n)
+    e_prev[::7] = np.nan  # first samples
+    ref = _edge_angles(rng, n - 10) if wrap else rng.uniform(-3, 3, n)
+    y = rng.uniform(-3.0, 3.0, n)
+    gains = (0.8, 0.3, 0.2, 1.5, 0.7, 0.01, -1.0, 1.0, rate_step, -1.0, wrap)
+    got = np.column_stack(arrays.rlc_array(u_prev, e_prev, ref, y, *gains))
+    want = np.array([core.rlc_core(u_prev[i], e_prev[i], ref[i], y[i], *gains) for i in range(n)], dtype=float)
+    np.testing.assert_array_equal(got, want)
+    assert 0 < got[:, 3].sum() < n  # some outputs saturate, some do not
+
+
+def test_array_calls_of_the_public_laws_use_the_array_versions():
+    """guidance, wrap_angle and rlc_step on arrays give what their scalar calls give, element by element
+    (guidance to 1e-15: NumPy's arctan2)."""
+    from robofish_mj.control.guidance import wrap_angle
+
+    rng = np.random.default_rng(5)
+    p, q = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    g = guidance(p, q, zeta=3.0, v_max=0.4)
+    for i in range(50):
+        np.testing.assert_allclose([x[i] for x in g], guidance(p[i], q[i], zeta=3.0, v_max=0.4), rtol=0, atol=1e-15)
+    a = rng.uniform(-10, 10, 50)
+    assert np.array_equal(wrap_angle(a), [wrap_angle(float(x)) for x in a])
+    gains = RLCGains(k_c=0.5, wrap_error=True)
+    state = rlc_initial_state(gains)
+    r, y = rng.uniform(-3, 3, 50), rng.uniform(-3, 3, 50)
+    u, st = rlc_step(gains, state, r, y)
+    for i in range(50):
+        ui, sti = rlc_step(gains, state, float(r[i]), float(y[i]))
+        assert u[i] == ui and st.e_prev[i] == sti.e_prev and bool(st.saturated[i]) == sti.saturated

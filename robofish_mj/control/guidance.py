@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..params import check_range
+from .arrays import pursuit_array, tangent_array, wrap_array
 from .core import pursuit_core, tangent_core, wrap_scalar
 
 __all__ = ["GuidanceReference", "guidance", "wrap_angle", "tangent_angles"]
@@ -23,14 +24,12 @@ __all__ = ["GuidanceReference", "guidance", "wrap_angle", "tangent_angles"]
 def wrap_angle(a):
     """Wrap angles to (-pi, pi] (rad). Float in, float out; arrays elementwise.
 
-    ``wrap_angle(pi) == pi`` and ``wrap_angle(-pi) == pi``. One law: :func:`~robofish_mj.control.core.wrap_scalar`.
+    ``wrap_angle(pi) == pi`` and ``wrap_angle(-pi) == pi``. The law: :func:`~robofish_mj.control.core.wrap_scalar`
+    (arrays: :func:`~robofish_mj.control.arrays.wrap_array`, the same numbers).
     """
     if isinstance(a, (float, int)) or np.ndim(a) == 0:
         return wrap_scalar(float(a))
-    return _wrap_array(np.asarray(a, dtype=float))
-
-
-_wrap_array = np.vectorize(wrap_scalar, otypes=[float])
+    return wrap_array(a)
 
 
 class GuidanceReference(NamedTuple):
@@ -52,11 +51,7 @@ def tangent_angles(direction_ned):
         raise ValueError(f"direction_ned must have shape (..., 3), got {d.shape}")
     if d.ndim == 1:
         return tangent_core(float(d[0]), float(d[1]), float(d[2]))
-    psi, theta = _tangent_array(d[..., 0], d[..., 1], d[..., 2])
-    return psi, theta
-
-
-_tangent_array = np.vectorize(tangent_core, otypes=[float, float])
+    return tangent_array(d[..., 0], d[..., 1], d[..., 2])
 
 
 def guidance(
@@ -108,9 +103,8 @@ def guidance(
 
     if p.shape == (3,) and q.shape == (3,) and np.ndim(ct) == 0 and np.ndim(cp) == 0:
         return GuidanceReference(*one(*(float(x) for x in p), *(float(x) for x in q), float(ct), float(cp)))
-    out = np.vectorize(one, otypes=[float] * 3)(p[..., 0], p[..., 1], p[..., 2], q[..., 0], q[..., 1], q[..., 2],
-                                                ct, cp)
-    return GuidanceReference(*(np.asarray(x) for x in out))
+    theta, psi, v, _ = pursuit_array(p, q, zeta, v_max, use, ct, cp, min_distance)  # Eq. (23), D12, elementwise
+    return GuidanceReference(theta, psi, v)
 
 
 CURVATURE_STEP_S = 0.02  # s, central-difference step of the path acceleration in :func:`horizontal_curvature`

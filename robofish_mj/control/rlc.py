@@ -54,6 +54,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..params import check_range
+from .arrays import rlc_array
 from .core import rlc_core
 
 __all__ = ["RLCGains", "RLCState", "rlc_initial_state", "rlc_step", "ReachingLawController"]
@@ -225,9 +226,8 @@ def rlc_step(gains: RLCGains, state: RLCState, reference, measurement) -> tuple:
     if _scalar(reference) and _scalar(measurement) and _scalar(state.u) and _scalar(state.e_prev):
         u, e, s, saturated = rlc_core(float(state.u), float(state.e_prev), float(reference), float(measurement), *args)
         return u, RLCState(u=u, e_prev=e, s=s, saturated=bool(saturated))
-    # arrays: the same scalar law elementwise (one implementation, robofish_mj.control.core)
-    u, e, s, saturated = np.vectorize(lambda up, ep, r, y: rlc_core(up, ep, r, y, *args), otypes=[float] * 3 + [bool])(
-        state.u, state.e_prev, reference, measurement)
+    # arrays: rlc_core's law as whole-array NumPy (robofish_mj.control.arrays; the same numbers elementwise)
+    u, e, s, saturated = rlc_array(state.u, state.e_prev, reference, measurement, *args)
     return u, RLCState(u=u, e_prev=e, s=s, saturated=saturated)
 
 
