@@ -9,7 +9,6 @@ for a negative pitch: theta_ref = -atan2(dz, horizontal distance).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np

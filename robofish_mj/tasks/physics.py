@@ -374,10 +374,6 @@ class Physics(dm_mujoco.Physics):
         """u, body-x velocity (m/s)."""
         return float(self.velocity_body()[0])
 
-    def tail_tip_ned(self) -> np.ndarray:
-        """The fin's trailing edge in NED (m), (3,)."""
-        return self._state.tail_tip_ned(self.data.ptr)
-
     def joint_angles(self) -> np.ndarray:
         """Tail angles theta_2..theta_5 (rad, joints 2-4 and the passive fin), > 0 toward starboard, (4,)."""
         return self._state.joint_angles(self.data.ptr)
