@@ -54,53 +54,32 @@ def _states(nframe: int, *, skin: bool = True):
     return m, d, qs
 
 
-def _floor_min_filter(fr, gl_filter) -> None:
-    """Set the GL minification filter of the floor planes' textures (as FrameRenderer does)."""
-    from OpenGL import GL
-
-    m = fr.model
-    con = fr._renderer._mjr_context
-    fr._renderer._gl_context.make_current()
-    for i in np.flatnonzero(m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
-        for t in m.mat_texid[m.geom_matid[i]] if m.geom_matid[i] >= 0 else ():
-            if t >= 0 and m.tex_type[t] == mujoco.mjtTexture.mjTEXTURE_2D:
-                GL.glBindTexture(GL.GL_TEXTURE_2D, int(con.texture[t]))
-                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, gl_filter)
-    GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+def _toggle(apply):
+    """(setup, undo) for :func:`time_frames` from ``apply(fr, on)``: on for the timed frames, then off."""
+    return (lambda fr: apply(fr, True)), (lambda fr: apply(fr, False))
 
 
 def _mujoco_drawing(skybox: bool, trilinear: bool):
     """(setup, undo) that make a FrameRenderer draw as MuJoCo would: its skybox and/or trilinear sand."""
     from OpenGL import GL
 
-    def setup(fr):
+    def apply(fr, on: bool) -> None:
         if skybox:
-            fr.backdrop = False
-            fr.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1
+            fr.backdrop = not on
+            fr.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = int(on)
         if trilinear:
-            _floor_min_filter(fr, GL.GL_LINEAR_MIPMAP_LINEAR)
+            fr.floor_min_filter(GL.GL_LINEAR_MIPMAP_LINEAR if on else GL.GL_NEAREST)
 
-    def undo(fr):
-        if skybox:
-            fr.backdrop = True
-            fr.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-        if trilinear:
-            _floor_min_filter(fr, GL.GL_NEAREST)
-
-    return setup, undo
+    return _toggle(apply)
 
 
 def _hide_geoms(groups):
     """(setup, undo) that hide the model geoms of these groups (the floor is group 0, the skin 2)."""
-    def setup(fr):
+    def apply(fr, on: bool) -> None:
         for g in groups:
-            fr._option.geomgroup[g] = 0
+            fr._option.geomgroup[g] = 0 if on else 1
 
-    def undo(fr):
-        for g in groups:
-            fr._option.geomgroup[g] = 1
-
-    return setup, undo
+    return _toggle(apply)
 
 
 def time_frames(fr, m, d, qs, *, repeats: int, overlay: bool, flags: dict | None = None, change=None):

@@ -352,24 +352,31 @@ class FrameRenderer:
         (at most 7) at 640x480 (GL_NEAREST_MIPMAP_NEAREST: 0.13-0.18, and slower). The skin keeps
         its trilinear filter. A GL error leaves MuJoCo's filter in place (only slower).
         """
+        try:
+            from OpenGL import GL
+
+            self.floor_min_filter(GL.GL_NEAREST)
+        except Exception:  # noqa: BLE001 - an optimisation only: any GL/PyOpenGL failure keeps MuJoCo's filter
+            pass
+
+    def floor_min_filter(self, gl_filter: int) -> None:
+        """Set the GL minification filter (e.g. ``GL_NEAREST``, MuJoCo's ``GL_LINEAR_MIPMAP_LINEAR``) of
+        the planes' 2-D textures (the floor's sand) in this renderer's context."""
+        from OpenGL import GL
+
         m = self.model
         planes = np.flatnonzero(m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
         mats = {int(m.geom_matid[i]) for i in planes if m.geom_matid[i] >= 0}
         tex = {int(t) for j in mats for t in m.mat_texid[j] if t >= 0 and m.tex_type[t] == mujoco.mjtTexture.mjTEXTURE_2D}
         if not tex:
             return
-        try:
-            from OpenGL import GL
-
-            con = self._renderer._mjr_context
-            if self._renderer._gl_context is not None:
-                self._renderer._gl_context.make_current()
-            for t in sorted(tex):
-                GL.glBindTexture(GL.GL_TEXTURE_2D, int(con.texture[t]))
-                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_NEAREST)
-            GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
-        except Exception:  # noqa: BLE001 - an optimisation only: any GL/PyOpenGL failure keeps MuJoCo's filter
-            pass
+        con = self._renderer._mjr_context
+        if self._renderer._gl_context is not None:
+            self._renderer._gl_context.make_current()
+        for t in sorted(tex):
+            GL.glBindTexture(GL.GL_TEXTURE_2D, int(con.texture[t]))
+            GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, gl_filter)
+        GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
 
     def _add_backdrop(self) -> None:
         """A fog-coloured rectangle facing the camera where the floor is not (the sky's part of the frame).
