@@ -39,12 +39,11 @@ from datetime import datetime, timezone
 
 from robofish_mj import experiments, openloop, params as fishparams
 from robofish_mj.commands.bench import _rollout_rate, _rollout_setup, machine
-from robofish_mj.outputs import write_atomic
 from robofish_mj.params import DEFAULT, FishParams
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from timestep_limits import (add_output_args, finite, git_head, output_path, parse_dts_ms,  # noqa: E402
-                             parse_integrators)
+from timestep_limits import (add_output_args, git_head, output_path, parse_dts_ms,  # noqa: E402
+                             parse_integrators, write_output)
 
 INTEGRATORS = ("implicitfast", "implicit")
 TABLE1_SPEEDS = (0.1, 0.2, 0.3, 0.4)  # m/s, each from the set point before it (experiments.TABLE1_SPEED_CHAIN)
@@ -268,12 +267,7 @@ def main() -> None:
             out["integrators"][integ] = res
     if not a.load:
         out["load_average_end"] = list(os.getloadavg())
-    text = json.dumps(finite(out), indent=2)
-    if save is not None:
-        with write_atomic(save) as tmp:
-            tmp.write_text(text + "\n")
-    if a.json:
-        print(text)
+    if write_output(out, save, a.json):
         return
     mc = out["machine"]
     la0, la1 = out["load_average_start"], out["load_average_end"]

@@ -264,6 +264,18 @@ def add_output_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--force", action="store_true", help="let --save replace an existing file")
 
 
+def write_output(out: dict, save: str | None, as_json: bool) -> bool:
+    """The results as strict JSON: written atomically to ``save`` (if given) and, with ``as_json``,
+    printed. Returns ``as_json`` (True: nothing else is to be printed)."""
+    text = json.dumps(finite(out), indent=2)
+    if save is not None:
+        with write_atomic(save) as tmp:
+            tmp.write_text(text + "\n")
+    if as_json:
+        print(text)
+    return as_json
+
+
 def output_path(ap: argparse.ArgumentParser, a) -> str | None:
     """The checked --save path (None without --save); a bad one is the parser's one-line error."""
     if a.save is None:
@@ -326,12 +338,7 @@ def main() -> None:
         for fut in tqdm(as_completed(futures), total=len(futures), desc="integrators", unit="integrator", disable=None):
             done[futures[fut]] = fut.result()
     out["integrators"] = {integ: done[integ] for integ in integrators}
-    text = json.dumps(finite(out), indent=2)
-    if save is not None:
-        with write_atomic(save) as tmp:
-            tmp.write_text(text + "\n")
-    if a.json:
-        print(text)
+    if write_output(out, save, a.json):
         return
     mc = out["machine"]
     print(f"machine: {mc['cpu']}, {mc['cores']} cores; {out['date_utc']} UTC; commit {out['commit']}; "
