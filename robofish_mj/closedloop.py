@@ -29,7 +29,7 @@ from .control.filters import BEAT_WINDOW, AttitudeFilter
 from .control.rlc import RLCState
 from .control.speed_map import speed_to_drive
 from .native import loop_kernel as native_loop
-from .params import DEFAULT, FishParams
+from .params import DEFAULT, FishParams, check_int
 from .plant import CHECK_EVERY, DivergenceError, Plant, check_finite, place
 from .trajectory import Trajectory
 
@@ -162,8 +162,7 @@ class ClosedLoop:
         """
         if not isinstance(native, bool):
             raise ValueError(f"native must be True or False, got {native!r}")
-        if isinstance(record_every, bool) or not (isinstance(record_every, (int, np.integer)) and record_every >= 1):
-            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+        record_every = check_int("record_every", record_every, 1)
         m, d, plant = self.model, self.data, self.plant
         nstep = int(round(duration / self._dt))
         nrec = nstep // record_every + 1
@@ -187,12 +186,11 @@ class ClosedLoop:
             r["qpos"][:nq] = d.qpos
             k += 1
 
-        nb = int(round(self.config.sample_time / self._dt))  # physics steps per autopilot sample
-        acts = self._servo_ids + self._motor_ids
+        nb = self._steps_per_sample
         with plant:
             plant.forward()  # the read-outs of the first row (fin thrust) with the hydrodynamics installed
             why = self.compiled_refusal(record_every) if native else None
-            compiled = _CompiledStretch(self, nb, record_every, acts) if native and why is None else None
+            compiled = _CompiledStretch(self, nb, record_every, self._tail_acts) if native and why is None else None
             setup = time.perf_counter() - wall0
             record(self.autopilot.command)
             i = 0
@@ -233,14 +231,21 @@ class ClosedLoop:
                    "compiled": compiled is not None, "setup_time_s": setup, "limiter_active_fraction": limiter},
             **fishmodel.snout_geometry(self.params))
 
+    @property
+    def _steps_per_sample(self) -> int:
+        """Physics steps per autopilot sample (the nearest whole number)."""
+        return int(round(self.config.sample_time / self._dt))
+
+    @property
+    def _tail_acts(self) -> list:
+        """The tail actuators, in the drive's order (servos, then motors)."""
+        return self._servo_ids + self._motor_ids
+
     def compiled_refusal(self, record_every: int = 10) -> str | None:
         """Why :meth:`run` cannot use the compiled loop here (what it needs), or None if it can."""
-        return self._compiled_refusal(int(round(self.config.sample_time / self._dt)), record_every,
-                                      self._servo_ids + self._motor_ids)
-
-    def _compiled_refusal(self, nb: int, record_every: int, acts: list) -> str | None:
-        """Why the compiled loop cannot run this loop (what it needs), or None if it can."""
         import mujoco
+
+        nb, acts = self._steps_per_sample, self._tail_acts
 
         prev = mujoco.get_mjcb_control()
         if prev is not None and not isinstance(prev, ctypes._CFuncPtr):

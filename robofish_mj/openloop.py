@@ -52,7 +52,7 @@ from . import gait as gaits
 from . import hydro
 from . import model as fishmodel
 from . import taildrive
-from .params import DEFAULT, FishParams, check_range
+from .params import DEFAULT, FishParams, check_int, check_range
 from .plant import MAX_QVEL, DivergenceError, FishState, Plant
 from .plant import warning_names as plant_warnings
 from .trajectory import Trajectory
@@ -292,9 +292,7 @@ def simulate(
         ValueError: unknown gait or bad duration.
         DivergenceError: if the state blows up.
     """
-    if isinstance(record_every, bool) or not (isinstance(record_every, (int, np.integer)) and record_every >= 1):
-        raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
-    record_every = int(record_every)
+    record_every = check_int("record_every", record_every, 1)
     if params is not None and not isinstance(params, FishParams):
         raise ValueError(f"params must be robofish_mj.params.FishParams (one fish; simulate_batch takes many), "
                          f"got {type(params).__name__}")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +34,17 @@ INFLOW_MODES = ("relative", "fixed")
 # Largest stable and accurate time step per integrator (s), measured on the default fish (FishParams).
 MAX_TIMESTEP = {"implicitfast": 0.0015, "implicit": 0.0015, "Euler": 0.001, "RK4": 0.001}
 DRIVES = ("servo", "torque")
+
+
+def check_int(name: str, value: Any, lo: int) -> int:
+    """Return ``value`` as an int if it is an integer (Python or NumPy, not a bool) >= ``lo``.
+
+    Raises:
+        ValueError: naming ``name``, the bound and the value.
+    """
+    if isinstance(value, bool) or not (isinstance(value, numbers.Integral) and value >= lo):
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    return int(value)
 
 
 def check_range(

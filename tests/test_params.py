@@ -43,6 +43,19 @@ def test_range_is_in_the_message():
         params.Gait(frequency=-1)
 
 
+@pytest.mark.parametrize("value", [0, -3, True, 1.0, 2.5, "3", None])
+def test_check_int_refuses_what_is_not_an_integer_in_range(value):
+    with pytest.raises(ValueError, match=r"^record_every must be an integer >= 1, got "):
+        params.check_int("record_every", value, 1)
+
+
+def test_check_int_takes_python_and_numpy_integers():
+    import numpy as np
+
+    assert params.check_int("n", 3, 1) == 3 and params.check_int("n", np.int64(1), 1) == 1
+    assert type(params.check_int("n", np.int32(7), 0)) is int
+
+
 def test_unknown_fields_are_rejected():
     with pytest.raises(ValueError, match="unknown parameter gait.speed"):
         DEFAULT.replace(gait__speed=1.0)
