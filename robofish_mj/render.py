@@ -125,6 +125,7 @@ __all__ = [
     "check_output_path",
     "choose_gl_backend",
     "ensure_ffmpeg",
+    "pose",
     "record_video",
     "render_swim",
     "render_track",
@@ -491,6 +492,16 @@ class FrameRenderer:
             pass
 
 
+def pose(model, data, qpos, time: float | None = None):
+    """Put ``data`` in a recorded state, ``qpos`` (and ``time``, s), with its kinematics computed
+    (``mj_forward``; the hydrodynamics are not needed to draw it); returns ``data``."""
+    data.qpos[:] = qpos
+    if time is not None:
+        data.time = time
+    mujoco.mj_forward(model, data)
+    return data
+
+
 def record_video(
     model,
     trajectory,
@@ -560,9 +571,7 @@ def record_video(
     ensure_ffmpeg()
     nframe = max(int(round(duration * fps)), 1)
     frame_t = t[0] + np.arange(nframe) / fps
-    pick = np.clip(np.searchsorted(t, frame_t), 1, t.size - 1) if t.size > 1 else np.zeros(nframe, dtype=int)
-    if t.size > 1:  # the nearer of the two samples around each frame time
-        pick = np.where(frame_t - t[pick - 1] <= t[pick] - frame_t, pick - 1, pick)
+    pick = trajectory.nearest(frame_t)
     trail_ned = trajectory.position_ned[pick] if trail else None
     d = mujoco.MjData(model)
     with ExitStack() as stack:
@@ -571,9 +580,7 @@ def record_video(
         tmp = stack.enter_context(write_atomic(out))
         with mediapy.VideoWriter(tmp, (fr.height, fr.width), fps=fps) as writer:
             for k, i in enumerate(pick):
-                d.qpos[:] = qpos[i]
-                d.time = t[i]
-                mujoco.mj_forward(model, d)
+                pose(model, d, qpos[i], t[i])
                 shown = trail_ned[:k + 1] if trail_ned is not None and k > 0 else None
                 writer.add_image(fr.render(d, path_ned=path_ned, trail_ned=shown))
                 if progress is not None:
@@ -649,9 +656,7 @@ def render_swim(
         if still:
             import mediapy
 
-            d = mujoco.MjData(m)
-            d.qpos[:] = traj.qpos[-1]
-            mujoco.mj_forward(m, d)
+            d = pose(m, mujoco.MjData(m), traj.qpos[-1], traj.t[-1])
             with write_atomic(out) as tmp:
                 mediapy.write_image(tmp, fr.render(d, path_ned=path_ned))
             frames = 1

@@ -96,6 +96,15 @@ class Trajectory:
         per_sample = {f.name: pick(getattr(self, f.name)) for f in fields(self) if f.name != "extra"}
         return Trajectory(**per_sample, extra={k: pick(v) for k, v in self.extra.items()})
 
+    def nearest(self, times) -> np.ndarray:
+        """Indices of the samples nearest to each of ``times`` (s), (m,) int; a tie goes to the earlier."""
+        times = np.asarray(times, dtype=float)
+        t = self.t
+        if t.size < 2:
+            return np.zeros(times.shape, dtype=int)
+        i = np.clip(np.searchsorted(t, times), 1, t.size - 1)
+        return np.where(times - t[i - 1] <= t[i] - times, i - 1, i)
+
     def second_half(self) -> np.ndarray:
         """Boolean mask of the samples in the second half of the run."""
         return self.t >= 0.5 * (self.t[0] + self.t[-1])

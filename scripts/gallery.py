@@ -41,10 +41,8 @@ def p2_strip(out: Path, *, width: int = 400, height: int = 300) -> None:
     trail_every = np.arange(0, traj.t.size, max(1, int(round(0.25 / np.median(np.diff(traj.t))))))  # every 0.25 s
     frames = []
     with render.FrameRenderer(m, width=width, height=height, camera="path") as fr:
-        for t_frame in STRIP_TIMES_S:
-            i = int(np.argmin(np.abs(traj.t - t_frame)))
-            d.qpos[:] = traj.qpos[i]
-            mujoco.mj_forward(m, d)
+        for i in traj.nearest(STRIP_TIMES_S):
+            render.pose(m, d, traj.qpos[i], traj.t[i])
             trail = traj.position_ned[np.append(trail_every[trail_every < i], i)]
             frames.append(fr.render(d, path_ned=reference, trail_ned=trail))
     with write_atomic(out) as tmp:
