@@ -30,15 +30,10 @@ import mujoco
 import numpy as np
 
 from robofish_mj import tasks
-from robofish_mj.commands.bench import block_wall, env_record, env_wall, loop_wall  # also robofish bench's
-
-def _load(name: str, seconds: float, legacy: bool = True):
-    kw = {"random": 0, **({"path": "p2"} if name == "track" else {})}
-    return tasks.load(name, kw, {"time_limit": seconds, "legacy_step": legacy})
-
+from robofish_mj.commands.bench import block_wall, env_load, env_record, env_wall, loop_wall  # robofish bench's
 
 def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, autopilot: bool = False) -> dict:
-    env = _load(name, seconds, legacy)
+    env = env_load(name, seconds, legacy_step=legacy)
     m = env.physics.model.ptr
     n_sub = int(round(env.control_timestep() / m.opt.timestep))
     nsteps = int(round(seconds / env.control_timestep()))
@@ -54,7 +49,7 @@ def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, aut
         r = {"env": env_wall(env, nsteps), "loop": loop_wall(m, data0, plan)}
         r["block"] = block_wall(m, data0, plan, n_sub)
         if autopilot:
-            ap = _load(name, seconds, legacy)
+            ap = env_load(name, seconds, legacy_step=legacy)
             try:
                 out = tasks.run(ap, tasks.autopilot_policy(ap))
                 r["autopilot"] = out.wall_time_s * nsteps / (len(out.t) - 1)

@@ -179,6 +179,14 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
 ENV_ACTION = np.array([1.0, 0.0, 0.0, 0.0])  # the gait at drive 1, no turn, ballast neutral
 
 
+def env_load(task: str, seconds: float, *, legacy_step: bool = True):
+    """The suite's ``task`` (seed 0; ``track`` on P2) with a ``seconds`` time limit, for timing."""
+    from .. import tasks
+
+    kw = {"random": 0, **({"path": "p2"} if task == "track" else {})}
+    return tasks.load(task, kw, {"time_limit": seconds, "legacy_step": legacy_step})
+
+
 def env_record(env, nsteps: int):
     """(a copy of the MjData after reset, (nsteps * n_sub, nu) ctrl rows the env applied) of one
     episode of ``nsteps`` ``env.step(ENV_ACTION)``."""
@@ -246,9 +254,9 @@ def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict
     """
     import statistics
 
-    from .. import native, tasks
+    from .. import native
 
-    env = tasks.load(task, {"random": 0, **({"path": "p2"} if task == "track" else {})}, {"time_limit": seconds})
+    env = env_load(task, seconds)
     try:
         m = env.physics.model.ptr
         n_sub = int(round(env.control_timestep() / m.opt.timestep))
