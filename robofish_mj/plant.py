@@ -1,9 +1,9 @@
 """The fish in MuJoCo: model, data, hydrodynamics, named read-outs, one reset, one step, one check.
 
-Everything that steps the carp stands on this module: the open-loop swim
-(``robofish_mj.openloop``), the closed loop (``robofish_mj.closedloop``), the batch
-path (``robofish_mj.openloop``, whose rollout states are read back with
-:class:`FishState`) and the dm-control ``Physics`` (``robofish_mj.tasks``), which
+Everything that steps the carp stands on this module: the open-loop swims, one or a
+batch (``robofish_mj.openloop``, whose rollout states and sensors are read back with
+:class:`FishState`), the closed loop (``robofish_mj.closedloop``) and the dm-control
+``Physics`` (``robofish_mj.tasks``), which
 resets with :func:`place`, steps with :func:`advance` and checks with
 :func:`check_finite`.
 
