@@ -23,7 +23,7 @@ Steps beyond ``params.MAX_TIMESTEP`` and FishParams' actuator-gain bounds are ru
 checks in this process only (:func:`unlocked`; the package keeps refusing them).
 
     .venv/bin/python benchmarks/default_timestep.py [--dts-ms 1,2,2.5,5] [--integrators implicitfast,implicit]
-        [--save FILE.json] [--json] [--skip-table1] [--repeats 5]
+        [--hull-forces callback,mujoco] [--save FILE.json] [--json] [--skip-table1] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -73,9 +73,10 @@ def unlocked():
         FishParams._check_actuator_stability = saved_check
 
 
-def at(integrator: str, dt_ms: float) -> FishParams:
-    """The default fish with ``integrator`` and a ``dt_ms`` (ms) step (call inside :func:`unlocked`)."""
-    return DEFAULT.replace(integrator=integrator, timestep=1e-3 * dt_ms)
+def at(integrator: str, dt_ms: float, hull: str = DEFAULT.fluid.hull_forces) -> FishParams:
+    """The default fish with ``integrator``, a ``dt_ms`` (ms) step and the hull's fluid forces from ``hull``
+    (``fluid.hull_forces``: "callback" or "mujoco"); call inside :func:`unlocked`."""
+    return DEFAULT.replace(integrator=integrator, timestep=1e-3 * dt_ms, fluid__hull_forces=hull)
 
 
 def steps_per(interval_s: float, dt_ms: float) -> int:
@@ -86,9 +87,9 @@ def steps_per(interval_s: float, dt_ms: float) -> int:
     return n
 
 
-def accuracy(integrator: str, dt_ms: float, table1: bool) -> dict:
-    """Forward swim, P2 and (``table1``) Table 1 settling times at one integrator and step."""
-    p = at(integrator, dt_ms)
+def accuracy(integrator: str, dt_ms: float, table1: bool, hull: str = DEFAULT.fluid.hull_forces) -> dict:
+    """Forward swim, P2 and (``table1``) Table 1 settling times at one integrator, step and hull-force source."""
+    p = at(integrator, dt_ms, hull)
     rec = steps_per(SAMPLE_S, dt_ms)
     t0 = time.perf_counter()
     run = openloop.simulate_batch(p, gaits="forward", duration=SWIM_S, nthread=1, record_every=max(1, rec // 2),
@@ -151,10 +152,10 @@ def bare_stepper(nstep: int):
     return lambda: _rollout_rate(m, state, ctrl, repeats=1) * p.timestep
 
 
-def timing(integrator: str, dts_ms: list, repeats: int) -> dict:
+def timing(integrator: str, dts_ms: list, repeats: int, hull: str = DEFAULT.fluid.hull_forces) -> dict:
     """Best simulated-s-per-wall-s of P2's closed loop at each step and of bare MuJoCo, alternated."""
     bare = bare_stepper(int(round(TIMING_S / 0.001)))
-    plist = {dt: at(integrator, dt) for dt in dts_ms}
+    plist = {dt: at(integrator, dt, hull) for dt in dts_ms}
     experiments.run_track("p2", params=plist[dts_ms[0]], duration=1.0)  # load the compiled loop first
     best = {"bare": 0.0, **{dt: 0.0 for dt in dts_ms}}
     for _ in range(repeats):
@@ -225,6 +226,8 @@ def load(paths: list, tol: float) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--integrators", default=",".join(INTEGRATORS), help="comma-separated")
+    ap.add_argument("--hull-forces", default=DEFAULT.fluid.hull_forces,
+                    help="comma-separated fluid.hull_forces sources: callback (default), mujoco")
     ap.add_argument("--dts-ms", default="1,2,2.5,5", help="steps (ms) to compare, each dividing 10 ms")
     ap.add_argument("--ref-ms", type=float, default=0.25, help="reference step (ms)")
     ap.add_argument("--tol", type=float, default=0.02, help="relative tolerance against the reference")
@@ -238,6 +241,10 @@ def main() -> None:
     a = ap.parse_args()
     save = output_path(ap, a)
     integrators = parse_integrators(ap, a.integrators, INTEGRATORS)
+    hulls = [h.strip() for h in a.hull_forces.split(",")]
+    bad = [h for h in hulls if h not in fishparams.HULL_FORCE_SOURCES]
+    if bad or not hulls:
+        ap.error(f"--hull-forces: {', '.join(bad) or 'nothing'} is not one of {', '.join(fishparams.HULL_FORCE_SOURCES)}")
     dts = parse_dts_ms(ap, a.dts_ms)
     for dt in dts + [a.ref_ms]:
         try:
@@ -252,19 +259,20 @@ def main() -> None:
         out = load(a.load, a.tol)
         integrators = []
     with unlocked():
-        for integ in integrators:
+        for integ, hull in [(i, h) for i in integrators for h in hulls]:
+            label = f"{integ}, {hull} hull"
             res = {"runs": {}, "grades": {}}
             for dt in ([] if a.skip_accuracy else [a.ref_ms] + dts):
-                res["runs"][str(dt)] = accuracy(integ, dt, not a.skip_table1)
-                print(f"{integ} {dt:g} ms: {res['runs'][str(dt)]['wall_s']:.0f} s", file=sys.stderr, flush=True)
+                res["runs"][str(dt)] = accuracy(integ, dt, not a.skip_table1, hull)
+                print(f"{label} {dt:g} ms: {res['runs'][str(dt)]['wall_s']:.0f} s", file=sys.stderr, flush=True)
             for dt in ([] if a.skip_accuracy else dts):
                 res["grades"][str(dt)] = grade(res["runs"][str(dt)], res["runs"][str(a.ref_ms)], a.tol)
             if not a.skip_timing:
-                tim = timing(integ, dts, a.repeats)
+                tim = timing(integ, dts, a.repeats, hull)
                 res["timing"] = {"bare_sim_s_per_wall_s": tim["bare_sim_s_per_wall_s"],
                                  "p2_sim_s_per_wall_s": {str(k): v for k, v in tim["p2_sim_s_per_wall_s"].items()},
                                  "ratio_to_bare": {str(k): v for k, v in tim["ratio_to_bare"].items()}}
-            out["integrators"][integ] = res
+            out["integrators"][label] = res
     if not a.load:
         out["load_average_end"] = list(os.getloadavg())
     if write_output(out, save, a.json):

@@ -23,6 +23,7 @@ from .hydro_core import (  # noqa: F401
     add_lower_csr,
     added_mass_core,
     data_field_offsets,
+    ellipsoid_fluid_core,
     fin_forces_core,
     fin_normal_force_core,
     lighthill_coefficients,
@@ -31,6 +32,8 @@ from .hydro_core import (  # noqa: F401
 
 __all__ = [
     "added_mass_core",
+    "ellipsoid_fluid_core",
+    "fluid_semi_axes",
     "added_mass_table",
     "ellipsoid_added_mass",
     "plate_added_mass",
@@ -239,6 +242,46 @@ _CALLBACK_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
+def fluid_semi_axes(size, geom_type) -> np.ndarray:
+    """Semi-axes (m) MuJoCo's ellipsoid fluid model gives a geom of ``size`` and type ``geom_type``.
+
+    Sphere: (r, r, r); capsule: (r, r, h + r); cylinder: (r, r, h); every other type: ``size``
+    (MuJoCo documentation, Computation, "Fluid forces", Ellipsoid model).
+    """
+    import mujoco
+
+    r, h = float(size[0]), float(size[1])
+    t = int(geom_type)
+    if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return np.array([r, r, r])
+    if t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return np.array([r, r, h + r])
+    if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return np.array([r, r, h])
+    return np.array(size, dtype=float)
+
+
+def _fluid_geoms(model) -> np.ndarray | None:
+    """The geoms MuJoCo's fluid step gives the ellipsoid model, or None where it would use another.
+
+    MuJoCo applies the ellipsoid model to the geoms with ``geom_fluid[:, 0] > 0`` of every body of
+    mass >= mjMINVAL that has one, and its inertia-box model to the other bodies with mass; the
+    callback reproduces only the first, so a model with such a body keeps MuJoCo's fluid step.
+    """
+    from .hydro_core import MINVAL
+
+    geoms = []
+    for b in range(model.nbody):
+        if model.body_mass[b] < MINVAL:
+            continue
+        own = [g for g in range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b])
+               if model.geom_fluid[g, 0] > 0.0]
+        if not own:
+            return None
+        geoms += own
+    return np.array(geoms, dtype=np.int64)
+
+
 class Hydro:
     """Buoyancy and fin forces for one compiled robofish model.
 
@@ -278,6 +321,20 @@ class Hydro:
             # block of M; M + M_A has off-diagonal terms there that M's sparsity cannot hold
             raise ValueError("added mass needs a model without 'simple' dofs (every robofish model has "
                              "none); set fluid.added_mass=False for this model")
+        # Hull fluid forces (fluid.hull_forces): computed here, MuJoCo's fluid step off while installed
+        fluid_geoms = _fluid_geoms(model) if p.fluid.hull_forces == "callback" else None
+        self.hull_forces = "callback" if fluid_geoms is not None and (model.opt.density or model.opt.viscosity) else "mujoco"
+        if self.hull_forces == "callback":
+            self.fluid_geoms = fluid_geoms
+        else:
+            self.fluid_geoms = np.zeros(0, dtype=np.int64)
+        self.fluid_bodies = np.array([model.geom_bodyid[g] for g in self.fluid_geoms], dtype=np.int64)
+        self.fluid_semi = np.array([fluid_semi_axes(model.geom_size[g], model.geom_type[g]) for g in self.fluid_geoms]
+                                   ).reshape(-1, 3)
+        self.fluid_coef = np.array([model.geom_fluid[g] for g in self.fluid_geoms]).reshape(-1, 12)
+        self.fluid_rho, self.fluid_beta = float(model.opt.density), float(model.opt.viscosity)  # kg/m^3, Pa s
+        self.wind = np.array(model.opt.wind, dtype=float)  # m/s, world
+        self.geom_objtype = int(mujoco.mjtObj.mjOBJ_GEOM)
         self.m_rowadr = np.array(model.M_rowadr, dtype=np.int64)
         self.m_rownnz = np.array(model.M_rownnz, dtype=np.int64)
         self.m_colind = np.array(model.M_colind, dtype=np.int64)
@@ -305,6 +362,7 @@ class Hydro:
         self._point = np.zeros(3)
         self._vel_c = np.zeros(6)
         self._vel_te = np.zeros(6)
+        self._lvel = np.zeros(6)
         self._zero3 = np.zeros(3)
         self._jac = np.zeros((3, model.nv))
         self._a = np.zeros(model.nv)
@@ -315,7 +373,7 @@ class Hydro:
         self.dt = float(model.opt.timestep)
         self._ptr = {
             k: getattr(self, k).ctypes.data_as(_DOUBLE_P)
-            for k in ("_force", "_torque", "_point", "_vel_c", "_vel_te", "_zero3", "_jac", "_a", "_x")
+            for k in ("_force", "_torque", "_point", "_vel_c", "_vel_te", "_lvel", "_zero3", "_jac", "_a", "_x")
         }
         self._ptr.update({f"_jacs{i}": self._jacs[i].ctypes.data_as(_DOUBLE_P) for i in range(4)})
 
@@ -330,7 +388,7 @@ class Hydro:
         if cached is not None and cached[0] == qpos_ptr:
             return cached[1]
         rows = {"qfrc_passive": self.nv, "site_xpos": self.nsite, "site_xmat": self.nsite, "geom_xpos": self.ngeom,
-                "xmat": self.nbody, "qvel": self.nv, "M": self.nC}
+                "xmat": self.nbody, "qvel": self.nv, "M": self.nC, "geom_xmat": self.ngeom}
         v = tuple(self._field(d_ptr, name, rows[name], w) for name, w in DATA_FIELDS)
         with self._lock:
             if len(self._views) > 64:
@@ -341,11 +399,24 @@ class Hydro:
     def apply(self, m_ptr: int, d_ptr: int) -> None:
         """Add the added mass to the mass matrix, then buoyancy and fin forces to qfrc_passive, of the mjData at d_ptr."""
         lib = mujoco_library()
-        qfrc, site_xpos, site_xmat, geom_xpos, xmat, qvel, M = self.views(d_ptr)
+        qfrc, site_xpos, site_xmat, geom_xpos, xmat, qvel, M, geom_xmat = self.views(d_ptr)
         qfrc_p = qfrc.ctypes.data_as(_DOUBLE_P)
         P = self._ptr
         if self.am_on:
             self.add_added_mass(lib, m_ptr, d_ptr, qfrc[:, 0], geom_xpos, xmat, qvel[:, 0], M[:, 0])
+        # Hull fluid forces (fluid.hull_forces = "callback"): MuJoCo's ellipsoid model per geom, its
+        # local velocity relative to the wind, the local force and torque rotated to world axes.
+        for k in range(len(self.fluid_geoms)):
+            g = int(self.fluid_geoms[k])
+            lib.mj_objectVelocity(m_ptr, d_ptr, self.geom_objtype, g, P["_lvel"], 1)
+            R = geom_xmat[g].reshape(3, 3)
+            self._lvel[3:] -= R.T @ self.wind
+            lf = np.zeros(6)
+            ellipsoid_fluid_core(self._lvel, self.fluid_semi[k], self.fluid_coef[k], self.fluid_rho, self.fluid_beta, lf)
+            self._force[:] = R @ lf[3:]
+            self._torque[:] = R @ lf[:3]
+            self._point[:] = geom_xpos[g]
+            lib.mj_applyFT(m_ptr, d_ptr, P["_force"], P["_torque"], P["_point"], int(self.fluid_bodies[k]), qfrc_p)
         # Buoyancy: -rho V g at each hull geom's centre of volume (world z up).
         for k in range(len(self.geoms)):
             self._force[:] = (0.0, 0.0, self.buoyancy[k])
@@ -514,6 +585,11 @@ def installed(model, params=None, *, native: bool = True):
             installed; a nested install of the same model reuses that choice. Both fill
             ``Hydro.last``.
 
+    With ``params.fluid.hull_forces == "callback"`` (the default) the callback also computes the
+    hull's ellipsoid fluid forces, and ``model.opt.density`` and ``model.opt.viscosity`` read 0
+    inside the block (MuJoCo's own fluid step is off; ``Hydro.fluid_rho``, ``Hydro.fluid_beta``
+    hold the water's values, put back on exit).
+
     Yields:
         The :class:`Hydro` for the model (``last`` holds the fin read-out;
         ``native`` says which path runs).
@@ -547,6 +623,10 @@ def installed(model, params=None, *, native: bool = True):
                 from . import native as nat
 
                 nat.register(hydro)
+            if hydro.hull_forces == "callback":
+                # the callback computes the hull's fluid forces: MuJoCo's fluid step stays out of them
+                model.opt.density = 0.0
+                model.opt.viscosity = 0.0
             _REGISTRY[model._address] = [hydro, 1]
             _refresh()
     try:
@@ -558,6 +638,9 @@ def installed(model, params=None, *, native: bool = True):
                 entry[1] -= 1
                 if entry[1] <= 0:
                     del _REGISTRY[model._address]
+                    if entry[0].hull_forces == "callback":
+                        model.opt.density = entry[0].fluid_rho
+                        model.opt.viscosity = entry[0].fluid_beta
                     if entry[0].native:
                         from . import native as nat
 

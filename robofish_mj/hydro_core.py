@@ -20,6 +20,7 @@ __all__ = [
     "fin_forces_core",
     "added_mass_core",
     "add_lower_csr",
+    "ellipsoid_fluid_core",
     "fin_normal_force_core",
     "lighthill_coefficients",
     "mujoco_library",
@@ -217,6 +218,97 @@ def added_mass_core(jacp, jacr, jacp_dot, jacr_dot, xmat, mass, inertia, qvel, k
         f[j] += Bp[0, j] * F0 + Bp[1, j] * F1 + Bp[2, j] * F2 + Br[0, j] * T0 + Br[1, j] * T1 + Br[2, j] * T2
 
 
+MINVAL = 1e-15  # MuJoCo's mjMINVAL (kg): bodies lighter than this get no fluid forces
+
+
+def ellipsoid_fluid_core(lvel, semi, coef, rho, beta, out):
+    """MuJoCo's ellipsoid fluid model on one geom: its local force and torque, added to ``out``.
+
+    The law of MuJoCo's ``fluidshape="ellipsoid"`` (MuJoCo documentation, Computation, "Fluid
+    forces", Ellipsoid model; docs/model.md, "Hull fluid forces in the callback"), term for term, so
+    the native passive kernel can compute the hull's fluid forces explicitly instead of MuJoCo
+    (whose implicit integrators then also differentiate them). With v the linear and w the angular
+    velocity of the geom centre through the water, in the geom's axes, and s its semi-axes:
+
+    * added-mass velocity terms (the qacc part is in :func:`added_mass_core`): with p = rho m_V v and
+      L = rho I_V w, force p x w, torque p x v + L x w;
+    * Magnus lift C_M rho V (w x v), V = 4/3 pi s0 s1 s2;
+    * Kutta lift (Gamma x v), Gamma = C_K rho cos(alpha) A_proj (n x v), n_i = (s_j s_k)^2 v_i;
+    * drag -(beta 3 pi D + rho |v| (C_b A_proj + C_s (A_max - A_proj))) v, D = 2/3 (s0 + s1 + s2),
+      A_proj the ellipsoid's area projected along v, A_max = pi d_max d_mid;
+    * angular drag -(beta pi D^3 + rho |m|) w, m_i = w_i (C_a I_i + C_s (I_max - I_i)),
+      I_i = 8/15 pi s_i max(s_j, s_k)^4, I_max = 8/15 pi d_mid d_max^4.
+
+    Args:
+        lvel: (6,) [w; v] of the geom centre relative to the water, geom axes (rad/s, m/s).
+        semi: (3,) semi-axes s (m).
+        coef: (12,) the geom's ``mjModel.geom_fluid`` row: interaction flag, C_b, C_s, C_a, C_K,
+            C_M (-), m_V (3, m^3), I_V (3, m^5).
+        rho: fluid density (kg/m^3).
+        beta: dynamic viscosity (Pa s).
+        out: (6,) [torque; force] in geom axes (N m, N), added to in place.
+    """
+    w0, w1, w2 = lvel[0], lvel[1], lvel[2]
+    v0, v1, v2 = lvel[3], lvel[4], lvel[5]
+    s0, s1, s2 = semi[0], semi[1], semi[2]
+    scale = coef[0]
+    c_blunt, c_slender, c_ang, c_kutta, c_magnus = coef[1], coef[2], coef[3], coef[4], coef[5]
+    # added-mass velocity products
+    p0, p1, p2 = rho * coef[6] * v0, rho * coef[7] * v1, rho * coef[8] * v2
+    L0, L1, L2 = rho * coef[9] * w0, rho * coef[10] * w1, rho * coef[11] * w2
+    t0 = (p1 * v2 - p2 * v1) + (L1 * w2 - L2 * w1)
+    t1 = (p2 * v0 - p0 * v2) + (L2 * w0 - L0 * w2)
+    t2 = (p0 * v1 - p1 * v0) + (L0 * w1 - L1 * w0)
+    f0 = p1 * w2 - p2 * w1
+    f1 = p2 * w0 - p0 * w2
+    f2 = p0 * w1 - p1 * w0
+    # geometry
+    volume = 4.0 / 3.0 * math.pi * s0 * s1 * s2
+    d_max = max(max(s0, s1), s2)
+    d_min = min(min(s0, s1), s2)
+    d_mid = s0 + s1 + s2 - d_max - d_min
+    a_max = math.pi * d_max * d_mid
+    q0, q1, q2 = s1 * s2, s2 * s0, s0 * s1  # (s_j s_k) per axis
+    denom = q0 ** 4 * v0 * v0 + q1 ** 4 * v1 * v1 + q2 ** 4 * v2 * v2
+    num = (q0 * v0) ** 2 + (q1 * v1) ** 2 + (q2 * v2) ** 2
+    speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    # at rest both ratios are 0/0; every term they enter is then zero whatever they are
+    a_proj = math.pi * math.sqrt(denom / num) if num > 0.0 else 0.0
+    # Magnus lift
+    cm = c_magnus * rho * volume
+    fm0 = cm * (w1 * v2 - w2 * v1)
+    fm1 = cm * (w2 * v0 - w0 * v2)
+    fm2 = cm * (w0 * v1 - w1 * v0)
+    # Kutta lift
+    fk0 = fk1 = fk2 = 0.0
+    if c_kutta != 0.0 and speed * denom > 0.0:
+        n0, n1, n2 = q0 * q0 * v0, q1 * q1 * v1, q2 * q2 * v2
+        ck = c_kutta * rho * num / (speed * denom) * a_proj  # num / (|v| denom) = cos(alpha)
+        g0 = ck * (n1 * v2 - n2 * v1)
+        g1 = ck * (n2 * v0 - n0 * v2)
+        g2 = ck * (n0 * v1 - n1 * v0)
+        fk0 = g1 * v2 - g2 * v1
+        fk1 = g2 * v0 - g0 * v2
+        fk2 = g0 * v1 - g1 * v0
+    # drag: linear (Stokes, equivalent sphere) plus quadratic
+    d_eq = 2.0 / 3.0 * (s0 + s1 + s2)
+    i_max = 8.0 / 15.0 * math.pi * d_mid * d_max ** 4
+    i0 = 8.0 / 15.0 * math.pi * s0 * max(s1, s2) ** 4
+    i1 = 8.0 / 15.0 * math.pi * s1 * max(s2, s0) ** 4
+    i2 = 8.0 / 15.0 * math.pi * s2 * max(s0, s1) ** 4
+    m0 = w0 * (c_ang * i0 + c_slender * (i_max - i0))
+    m1 = w1 * (c_ang * i1 + c_slender * (i_max - i1))
+    m2 = w2 * (c_ang * i2 + c_slender * (i_max - i2))
+    drag_lin = beta * 3.0 * math.pi * d_eq + rho * speed * (a_proj * c_blunt + c_slender * (a_max - a_proj))
+    drag_ang = beta * math.pi * d_eq ** 3 + rho * math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+    out[0] += scale * (t0 - drag_ang * w0)
+    out[1] += scale * (t1 - drag_ang * w1)
+    out[2] += scale * (t2 - drag_ang * w2)
+    out[3] += scale * (f0 + fm0 + fk0 - drag_lin * v0)
+    out[4] += scale * (f1 + fm1 + fk1 - drag_lin * v1)
+    out[5] += scale * (f2 + fm2 + fk2 - drag_lin * v2)
+
+
 def add_lower_csr(M, A, rowadr, rownnz, colind):
     """Add the lower triangle of dense A (nv, nv) to MuJoCo's CSR mass matrix ``M`` (``mjData.M``)."""
     for i in range(A.shape[0]):
@@ -285,6 +377,7 @@ def mujoco_library():
 # mjData fields the callback reads or writes, with their row width.
 DATA_FIELDS = (
     ("qfrc_passive", 1), ("site_xpos", 3), ("site_xmat", 9), ("geom_xpos", 3), ("xmat", 9), ("qvel", 1), ("M", 1),
+    ("geom_xmat", 9),
 )
 
 

@@ -31,6 +31,7 @@ __all__ = [
 ]
 
 INFLOW_MODES = ("relative", "fixed")
+HULL_FORCE_SOURCES = ("callback", "mujoco")
 # Largest stable and accurate time step per integrator (s), measured on the default fish (FishParams).
 MAX_TIMESTEP = {"implicitfast": 0.0015, "implicit": 0.0015, "Euler": 0.001, "RK4": 0.001}
 DRIVES = ("servo", "torque")
@@ -173,6 +174,12 @@ class Fluid:
     # pitch-up (+13 deg at 0.4 m/s) beyond the ballast's authority. The fin's lift
     # is in the callback; drag and the added-mass velocity terms stay MuJoCo's.
     hull_fluidcoef: tuple[float, float, float, float, float] = (0.1, 0.25, 1.5, 0.0, 0.0)
+    # Who evaluates that ellipsoid model: "callback" = robofish's passive callback, the same law
+    # as MuJoCo's term for term, taken explicitly (MuJoCo's own fluid model is switched off while
+    # the callback is installed, so the implicit integrators no longer differentiate it: a step
+    # 2-3x cheaper); "mujoco" = MuJoCo's fluid model, differentiated by implicit/implicitfast
+    # (the reference). docs/model.md, "Hull fluid forces in the callback".
+    hull_forces: str = "callback"
     # Fin inflow: "relative" = the fin's actual velocity through the water;
     # "fixed" = the paper's constant U_m along the body axis (D3).
     inflow: str = "relative"
@@ -191,6 +198,7 @@ class Fluid:
         check_range("fluid.gravity", self.gravity, 0.0, 100.0, unit="m/s^2")
         _check_tuple("fluid.hull_fluidcoef", self.hull_fluidcoef, 5, 0.0, 10.0)
         _check_choice("fluid.inflow", self.inflow, INFLOW_MODES)
+        _check_choice("fluid.hull_forces", self.hull_forces, HULL_FORCE_SOURCES)
         check_range("fluid.inflow_speed", self.inflow_speed, 0.0, 2.0, unit="m/s")
 
 

@@ -56,6 +56,8 @@ def _bent_moving_poses(m, d, ids, seed: int, n: int = 3):
 
 
 def test_hull_fluid_forces_match_mujoco_in_a_bent_moving_pose():
+    """The analytic model's hull forces = MuJoCo's fluid step (qfrc_fluid; the callback's equal it to 1e-9,
+    tests/test_hydro.py)."""
     import mujoco
 
     from robofish_mj import hydro
@@ -64,11 +66,12 @@ def test_hull_fluid_forces_match_mujoco_in_a_bent_moving_pose():
     from robofish_mj.model import NED_FLIP
     from robofish_mj.params import DEFAULT
 
-    m = fishmodel.load(DEFAULT)
+    p = DEFAULT.replace(fluid__hull_forces="mujoco")
+    m = fishmodel.load(p)
     d = mujoco.MjData(m)
     ids = fishmodel.ids(m)
     fish = AnalyticFish(DEFAULT, recoil=True, hull_model="ellipsoid")
-    with hydro.installed(m, DEFAULT):
+    with hydro.installed(m, p):
         for th, thd, nu, r_cb in _bent_moving_poses(m, d, ids, seed=11):
             f = d.qfrc_fluid[ids.root_dof : ids.root_dof + 6]
             F_ned = NED_FLIP @ f[:3]

@@ -194,3 +194,100 @@ def test_installed_rejects_non_robofish_models():
         with hydro.installed(other):
             pass
     assert mujoco.get_mjcb_passive() is None
+
+
+# --- the hull's ellipsoid fluid forces in the callback (fluid.hull_forces = "callback") ----------
+
+def _core_qfrc(m, d, geoms, rho, beta, wind):
+    """Generalised force of hydro.ellipsoid_fluid_core on ``geoms`` at d's state (as the callback applies it)."""
+    out = np.zeros(m.nv)
+    for g in geoms:
+        lvel = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, g, lvel, 1)
+        R = d.geom_xmat[g].reshape(3, 3)
+        lvel[3:] -= R.T @ wind
+        lf = np.zeros(6)
+        hydro.ellipsoid_fluid_core(lvel, hydro.fluid_semi_axes(m.geom_size[g], m.geom_type[g]), m.geom_fluid[g],
+                                   rho, beta, lf)
+        mujoco.mj_applyFT(m, d, R @ lf[3:], R @ lf[:3], d.geom_xpos[g], m.geom_bodyid[g], out)
+    return out
+
+
+_SHAPES = """<mujoco><option density="1000" viscosity="0.0009" wind="0.1 -0.05 0.02"/><worldbody>
+  <body><freejoint/>
+    <geom type="ellipsoid" size="0.05 0.02 0.01" fluidshape="ellipsoid" fluidcoef="0.5 0.25 1.5 1.0 1.0"/>
+    <body pos="0.1 0 0"><joint type="hinge" axis="0 0 1"/>
+      <geom type="capsule" size="0.01 0.03" fluidshape="ellipsoid" fluidcoef="0.4 0.3 1.2 0.8 0.6"/></body>
+    <body pos="-0.1 0 0"><joint type="ball"/>
+      <geom type="cylinder" size="0.015 0.02" fluidshape="ellipsoid"/>
+      <geom type="sphere" size="0.01" pos="0 0.03 0" fluidshape="ellipsoid" fluidcoef="0.1 0.2 0.3 0.4 0.5"/></body>
+    <body pos="0 0.1 0"><joint type="slide" axis="0 1 0"/>
+      <geom type="box" size="0.02 0.01 0.005" fluidshape="ellipsoid"/></body>
+  </body></worldbody></mujoco>"""
+
+
+def test_ellipsoid_core_is_mujocos_fluid_model():
+    """hydro.ellipsoid_fluid_core on every geom = MuJoCo's qfrc_fluid, to 1e-9 of its size, with every term of
+    the law on (drag, angular drag, viscous, Kutta and Magnus lift, added-mass velocity terms), five geom
+    types (their semi-axes) and wind, at random states."""
+    m = mujoco.MjModel.from_xml_string(_SHAPES)
+    d = mujoco.MjData(m)
+    geoms = hydro._fluid_geoms(m)
+    assert list(geoms) == list(range(m.ngeom))
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = rng.normal(size=m.nq)
+        for adr in (3, 8):  # the free and the ball joint's quaternions
+            d.qpos[adr:adr + 4] /= np.linalg.norm(d.qpos[adr:adr + 4])
+        d.qvel[:] = rng.normal(0, 0.5, m.nv)
+        mujoco.mj_forward(m, d)
+        ref = d.qfrc_fluid.copy()
+        assert np.max(np.abs(ref)) > 1e-4  # the state exercises the law
+        got = _core_qfrc(m, d, geoms, m.opt.density, m.opt.viscosity, np.array(m.opt.wind))
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)))
+
+
+def test_fluid_geoms_refuses_a_body_mujoco_gives_its_inertia_box_model():
+    """A body with mass and no ellipsoid-model geom gets MuJoCo's inertia-box model, which the callback
+    does not reproduce: _fluid_geoms says None, and a Hydro then leaves the hull to MuJoCo."""
+    m = mujoco.MjModel.from_xml_string(
+        '<mujoco><option density="1000"/><worldbody><body><freejoint/><geom size="0.1" fluidshape="ellipsoid"/>'
+        '<body><joint/><geom size="0.05" pos="0 0 0.2"/></body></body></worldbody></mujoco>')
+    assert hydro._fluid_geoms(m) is None
+    fishm = model.load()
+    geoms = hydro._fluid_geoms(fishm)
+    names = [mujoco.mj_id2name(fishm, mujoco.mjtObj.mjOBJ_GEOM, g) for g in geoms]
+    assert {n for n in names if n.startswith("hull_")} == {"hull_head", "hull_link2", "hull_link3", "hull_link4"}
+
+
+@pytest.mark.parametrize("native", [False, True])
+@pytest.mark.parametrize("coef", [DEFAULT.fluid.hull_fluidcoef, (0.5, 0.3, 1.2, 1.0, 1.0)])
+def test_callback_hull_forces_equal_mujocos(native, coef):
+    """The whole passive force and qacc with the hull's fluid forces in the callback (Python and native) =
+    with MuJoCo's fluid model, to 1e-9 of their size; MuJoCo's fluid is off only inside the block."""
+    if native:
+        pytest.importorskip("numba")
+    rng = np.random.default_rng(7)
+    states, results = [], {}
+    for src in ("mujoco", "callback"):
+        p = DEFAULT.replace(fluid__hull_forces=src, fluid__hull_fluidcoef=coef)
+        m = model.load(p)
+        d = mujoco.MjData(m)
+        if not states:
+            for _ in range(6):
+                _random_state(m, d, rng, speed=rng.uniform(0.05, 0.4))
+                states.append((d.qpos.copy(), d.qvel.copy()))
+        rows = []
+        with hydro.installed(m, p, native=native) as h:
+            assert h.hull_forces == src and h.native == native
+            assert (m.opt.density, m.opt.viscosity) == ((0.0, 0.0) if src == "callback" else (1000.0, 0.0009))
+            for qpos, qvel in states:
+                d.qpos[:], d.qvel[:] = qpos, qvel
+                mujoco.mj_forward(m, d)
+                assert src == "mujoco" or not np.any(d.qfrc_fluid)
+                rows.append(np.r_[d.qfrc_passive, d.qacc])
+        assert (m.opt.density, m.opt.viscosity) == (1000.0, 0.0009)
+        results[src] = np.array(rows)
+    ref = results["mujoco"]
+    np.testing.assert_allclose(results["callback"], ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)))

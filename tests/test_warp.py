@@ -99,6 +99,30 @@ def test_fin_law_matches_hydro():
     assert limited > k // 10  # the limiter is exercised, not only the plain law
 
 
+@needs_warp
+def test_ellipsoid_fluid_law_matches_hydro():
+    """ellipsoid_fluid (Warp, float32) = hydro.ellipsoid_fluid_core on the same inputs: every term on, geoms
+    from the fish's helpers (0.1 mm) to its head, speeds from rest to 1 m/s."""
+    from robofish_mj.warp.hydro_kernel import evaluate_ellipsoid_fluid
+
+    rng = np.random.default_rng(3)
+    k = 256
+    f32 = lambda a: np.asarray(a, dtype=np.float32).astype(np.float64)  # noqa: E731 - identical inputs both sides
+    lvel = f32(rng.normal(size=(k, 6)) * rng.choice([0.0, 1e-4, 0.05, 1.0], size=(k, 1)))
+    semi = f32(10 ** rng.uniform(-4, -1.3, size=(k, 3)))
+    coef = np.zeros((k, 12))
+    coef[:, 0] = 1.0
+    coef[:, 1:6] = rng.uniform(0, 2, size=(k, 5))
+    coef[:, 6:12] = rng.uniform(0, 1, size=(k, 6)) * np.prod(semi, axis=1, keepdims=True) * semi[:, [0, 1, 2, 0, 1, 2]] ** [0, 0, 0, 2, 2, 2]
+    coef = f32(coef)
+    rho, beta = f32(np.full(k, 1000.0)), f32(np.full(k, 0.0009))
+    got = evaluate_ellipsoid_fluid(lvel, semi, coef, rho, beta, device="cpu")
+    for i in range(k):
+        ref = np.zeros(6)
+        hydro.ellipsoid_fluid_core(lvel[i], semi[i], coef[i], rho[i], beta[i], ref)
+        np.testing.assert_allclose(got[i], ref, rtol=0, atol=1e-5 * np.abs(ref).max() + 1e-30, err_msg=f"row {i}")
+
+
 def _random_states(m, rng, nworld):
     """float32-representable (qpos, qvel) per world, each a moved, spinning fish."""
     d = mujoco.MjData(m)
@@ -129,10 +153,19 @@ def _c_forward(m, p, qpos, qvel, *, with_hydro):
         return d.qfrc_passive.copy(), d.M.copy(), h.last.copy()
 
 
+def _c_fluid(m, qpos, qvel):
+    """MuJoCo's fluid forces (qfrc_fluid) at a state, C MuJoCo."""
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    mujoco.mj_forward(m, d)
+    return d.qfrc_fluid.copy()
+
+
 @needs_warp
 def test_passive_forces_and_mass_matrix_match_hydro_per_world():
-    """At identical states, per world: the callback's qfrc_passive (added mass, buoyancy, fin) and
-    the mass matrix with the added mass equal the Python callback's to float32 round-off."""
+    """At identical states, per world: the whole qfrc_passive with the callback (the hull's fluid forces,
+    added mass, buoyancy, fin), that without it, and the mass matrix with the added mass equal the Python
+    callback's to float32 round-off."""
     import mujoco_warp as mjw
     import warp as wp
 
@@ -156,8 +189,11 @@ def test_passive_forces_and_mass_matrix_match_hydro_per_world():
         m = mjmodels[world_of[w]]
         c_bare, _, _ = _c_forward(m, p, qpos[w], qvel[w], with_hydro=False)
         c_full, c_M, c_last = _c_forward(m, p, qpos[w], qvel[w], with_hydro=True)
-        ref = c_full - c_bare
-        np.testing.assert_allclose(full[w] - bare[w], ref, rtol=0, atol=1e-5 * np.abs(ref).max(), err_msg=f"world {w}")
+        # the whole passive force: with the callback's hull forces MuJoCo's (and MuJoCo Warp's) fluid step is off,
+        # so each side's bare forward holds springs and dampers plus (C only) MuJoCo's fluid forces
+        np.testing.assert_allclose(full[w], c_full, rtol=0, atol=1e-5 * np.abs(c_full).max(), err_msg=f"world {w}")
+        np.testing.assert_allclose(bare[w], c_bare - _c_fluid(m, qpos[w], qvel[w]), rtol=0,
+                                   atol=1e-5 * np.abs(c_bare).max(), err_msg=f"world {w}")
         np.testing.assert_allclose(M[w], c_M, rtol=0, atol=1e-5 * np.abs(c_M).max(), err_msg=f"world {w}")
         assert readout.shape[1] == c_last.shape[0]  # the read-out layout of hydro's callback
         np.testing.assert_allclose(readout[w, :9], c_last[:9], rtol=0, atol=1e-5 * np.abs(c_last[:9]).max())

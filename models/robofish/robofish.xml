@@ -8,7 +8,9 @@
 
   Fluid forces, one source per geom (docs/model.md, "MuJoCo mapping"):
     hull_*          MuJoCo's ellipsoid fluid model (drag, Kutta/Magnus lift, added-mass
-                    velocity terms) + buoyancy from robofish_mj.hydro.
+                    velocity terms) + buoyancy from robofish_mj.hydro. By default the
+                    callback evaluates that law itself (fluid.hull_forces) and MuJoCo's
+                    fluid step is off while it is installed.
     fin             fluidshape="none": Lighthill reactive force + lift F_J (Eq. 3) and
                     buoyancy from robofish_mj.hydro.
     fluidhelper_*   tiny zero-coefficient ellipsoids so bodies without a hull geom do not

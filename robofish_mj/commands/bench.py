@@ -13,7 +13,8 @@ Measures, on the default fish (same model, same integrator for every rate):
 * frame time of a 640x480 render (``robofish_mj.render``), skipped with a note
   when it or an OpenGL context is unavailable.
 
-JSON keys (``--json``): machine {cpu, cores}, integrator, timestep_s,
+JSON keys (``--json``): machine {cpu, cores}, integrator, timestep_s, hull_forces (who evaluates the
+hull's fluid forces with the callback installed; bare MuJoCo always uses its own fluid step),
 step_rate {bare, python, native} (steps/s), ratio {python, native} (to bare),
 native_compile_s, realtime {mode, sim_s, wall_s, setup_s, factor, factors, factor_with_setup,
 bare_factor, x_bare, physics_factor, overhead}, batch {nfish, threads, steps_per_s_1, steps_per_s_n,
@@ -90,7 +91,8 @@ def step_rates(*, nstep: int = 5000, repeats: int = 3, python: bool = True) -> d
     from .. import hydro, native
 
     m, p, state, ctrl = _rollout_setup(nstep=nstep)
-    out = {"integrator": p.integrator, "timestep_s": p.timestep, "native_compile_s": None}
+    out = {"integrator": p.integrator, "timestep_s": p.timestep, "hull_forces": p.fluid.hull_forces,
+           "native_compile_s": None}
     rates = {"bare": 0.0}
     if python:
         with hydro.installed(m, p, native=False):
@@ -325,7 +327,8 @@ def run(args: argparse.Namespace) -> int:
         _common.print_json(res)
         return 0
     mc = res["machine"]
-    print(f"machine: {mc['cpu']}, {mc['cores']} cores; {res['integrator']}, dt = {res['timestep_s'] * 1e3:g} ms")
+    print(f"machine: {mc['cpu']}, {mc['cores']} cores; {res['integrator']}, dt = {res['timestep_s'] * 1e3:g} ms; "
+          f"hull fluid forces from the {res['hull_forces']} (bare MuJoCo: its own fluid step)")
     sr, ratio = res["step_rate"], res["ratio"]
     print(f"step rate, bare MuJoCo:          {sr['bare']:9.0f} steps/s")
     if "python" in sr:

@@ -1,10 +1,10 @@
 """The hydrodynamics callback compiled with numba: the fast path of ``robofish_mj.hydro``.
 
-Same forces as :meth:`robofish_mj.hydro.Hydro.apply` (buoyancy -rho V g at each
-buoyant geom's centre, fin lift at the fin centre, Lighthill's reactive force at
-the trailing edge), computed by the *same* Python source: the scalar cores of
-``hydro_core`` (``fin_forces_core``, ``fin_normal_force_core``,
-``lighthill_coefficients``, ``added_mass_core``) are compiled here with ``numba.njit``. The Python
+Same forces as :meth:`robofish_mj.hydro.Hydro.apply` (added mass, the hull's ellipsoid
+fluid forces, buoyancy -rho V g at each buoyant geom's centre, fin lift at the fin centre,
+Lighthill's reactive force at the trailing edge), computed by the *same* Python source: the
+scalar cores of ``hydro_core`` (``fin_forces_core``, ``fin_normal_force_core``,
+``lighthill_coefficients``, ``added_mass_core``, ``ellipsoid_fluid_core``) are compiled here with ``numba.njit``. The Python
 path stays the reference; ``tests/test_native.py`` checks the two agree to
 round-off (ARCHITECTURE rule 12).
 
@@ -66,6 +66,7 @@ __all__ = ["CAPACITY", "MODEL", "callback", "callback_address", "register", "unr
 CAPACITY = 256  # models registered at once (natively) in one process
 
 MAX_BUOY = 16  # buoyant geoms
+MAX_FLUID = 32  # geoms of the hull's ellipsoid fluid model (fluid.hull_forces = "callback")
 MAX_NV = 64  # degrees of freedom
 MAX_NC = MAX_NV * (MAX_NV + 1) // 2  # nonzeros of the lower-triangular mass matrix
 _I, _F = np.int64, np.float64
@@ -73,7 +74,7 @@ _I, _F = np.int64, np.float64
 MODEL = np.dtype([
     # mjData byte offsets (data_field_offsets)
     ("qfrc_passive", _I), ("site_xpos", _I), ("site_xmat", _I), ("geom_xpos", _I), ("xmat", _I), ("qvel", _I),
-    ("M", _I),
+    ("M", _I), ("geom_xmat", _I),
     # ids: the fin-centre and trailing-edge sites, the head and fin bodies; the sites' object type (mjOBJ_SITE)
     ("fin_centre", _I), ("fin_te", _I), ("head", _I), ("fin_body", _I), ("objtype", _I),
     ("fixed", _I),  # 1 = the fish is held (inflow instead of its own velocity)
@@ -89,6 +90,12 @@ MODEL = np.dtype([
     ("dt", _F),  # physics step (s)
     ("buoyancy", _F, MAX_BUOY),  # rho V g per buoyant geom (N)
     ("am_mass", _F, (MAX_BUOY, 3)), ("am_inertia", _F, (MAX_BUOY, 3)),  # added mass (kg), inertia (kg m^2), body axes
+    # the hull's ellipsoid fluid model (Hydro.fluid_*): geoms, their bodies, semi-axes (m), geom_fluid rows,
+    # rho (kg/m^3), viscosity (Pa s), wind (m/s, world); the geom object type (mjOBJ_GEOM)
+    ("nfluid", _I), ("geom_objtype", _I),
+    ("fluid_geoms", _I, MAX_FLUID), ("fluid_bodies", _I, MAX_FLUID),
+    ("fluid_semi", _F, (MAX_FLUID, 3)), ("fluid_coef", _F, (MAX_FLUID, 12)),
+    ("fluid_rho", _F), ("fluid_beta", _F), ("wind", _F, 3),
 ])
 
 _compiled: dict = {}
@@ -114,6 +121,7 @@ if numba is not None:
     )
 
     added_mass_core = numba.njit(cache=True)(hydro_core.added_mass_core)
+    ellipsoid_fluid_core = numba.njit(cache=True)(hydro_core.ellipsoid_fluid_core)
     add_lower_csr = numba.njit(cache=True)(hydro_core.add_lower_csr)
 
     @numba.njit(cache=True)
@@ -149,6 +157,33 @@ if numba is not None:
             qfrc[i] += f[i]
 
     @numba.njit(cache=True)
+    def hull_fluid_kernel(m, d, prm, fns):
+        """The hull's ellipsoid fluid forces into qfrc_passive: as the loop in hydro.Hydro.apply."""
+        p = prm[0]
+        qfrc = load_i64(d + p.qfrc_passive)
+        geom_xpos = load_i64(d + p.geom_xpos)
+        geom_xmat = load_i64(d + p.geom_xmat)
+        # scratch: local velocity 0:6, local torque and force 6:12, force 12:15, torque 15:18, point 18:21
+        s = np.zeros(21)
+        sp = s.ctypes.data
+        wx, wy, wz = p.wind[0], p.wind[1], p.wind[2]
+        for k in range(p.nfluid):
+            g = p.fluid_geoms[k]
+            call_objvel(fns[1], m, d, p.geom_objtype, g, sp, 1)
+            R = numba.carray(as_voidptr(geom_xmat + 72 * g), (9,), np.float64)
+            for c in range(3):  # minus the wind in geom axes, R^T wind
+                s[3 + c] -= R[c] * wx + R[3 + c] * wy + R[6 + c] * wz
+            for i in range(6, 12):
+                s[i] = 0.0
+            ellipsoid_fluid_core(s[0:6], p.fluid_semi[k], p.fluid_coef[k], p.fluid_rho, p.fluid_beta, s[6:12])
+            for r in range(3):
+                s[12 + r] = R[3 * r] * s[9] + R[3 * r + 1] * s[10] + R[3 * r + 2] * s[11]
+                s[15 + r] = R[3 * r] * s[6] + R[3 * r + 1] * s[7] + R[3 * r + 2] * s[8]
+            gp = numba.carray(as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
+            s[18], s[19], s[20] = gp[0], gp[1], gp[2]
+            call_applyft(fns[0], m, d, sp + 8 * 12, sp + 8 * 15, sp + 8 * 18, p.fluid_bodies[k], qfrc)
+
+    @numba.njit(cache=True)
     def effective_mass(m, d, site, nx, ny, nz, nv, f_jacsite, f_solvem):
         """1 / (a^T M^-1 a), a = J_site^T n (kg): as hydro.Hydro.effective_mass."""
         jac = np.zeros(3 * nv)
@@ -173,6 +208,8 @@ if numba is not None:
         p = prm[0]
         if p.added_mass != 0:
             added_mass_kernel(m, d, prm, fns)
+        if p.nfluid > 0:
+            hull_fluid_kernel(m, d, prm, fns)
         qfrc = load_i64(d + p.qfrc_passive)
         site_xpos = load_i64(d + p.site_xpos)
         site_xmat = load_i64(d + p.site_xmat)
@@ -252,7 +289,8 @@ if numba is not None:
     drop_stale_cache("robofish_native.stamp",
                      [_HERE.parent / "hydro_core.py", _HERE / "_ffi.py", _HERE / "hydro_kernel.py"],
                      [fin_normal_force_core, lighthill_coefficients, fin_forces_core, added_mass_core, add_lower_csr,
-                      added_mass_kernel, effective_mass, apply_kernel, dispatch, _passive])
+                      ellipsoid_fluid_core, added_mass_kernel, hull_fluid_kernel, effective_mass, apply_kernel,
+                      dispatch, _passive])
 
 
 def _build():
@@ -292,7 +330,7 @@ def kernel_args(h) -> np.ndarray:
     fixed, inflow_speed, rho, span, half_chord, lift_scale, reactive_scale = h.fin_args
     prm = np.zeros(1, dtype=MODEL)
     p = prm[0]  # a view: writes go into prm
-    for name in ("qfrc_passive", "site_xpos", "site_xmat", "geom_xpos", "xmat", "qvel", "M"):
+    for name in ("qfrc_passive", "site_xpos", "site_xmat", "geom_xpos", "xmat", "qvel", "M", "geom_xmat"):
         p[name] = o[name]
     p["fin_centre"], p["fin_te"], p["head"], p["fin_body"] = ids.fin_centre, ids.fin_te, ids.head, ids.fin_body
     p["objtype"], p["fixed"] = h.site_objtype, 1 if fixed else 0
@@ -303,6 +341,14 @@ def kernel_args(h) -> np.ndarray:
     p["lift_scale"], p["reactive_scale"], p["dt"] = lift_scale, reactive_scale, h.dt
     p["buoyancy"][:nb] = h.buoyancy
     p["am_mass"][:nb], p["am_inertia"][:nb] = h.am_mass, h.am_inertia
+    nf = len(h.fluid_geoms)
+    if nf > MAX_FLUID:
+        raise ValueError(f"native callback supports at most {MAX_FLUID} fluid geoms, model has {nf}; "
+                         "set fluid.hull_forces='mujoco' for this model")
+    p["nfluid"], p["geom_objtype"] = nf, h.geom_objtype
+    p["fluid_geoms"][:nf], p["fluid_bodies"][:nf] = h.fluid_geoms, h.fluid_bodies
+    p["fluid_semi"][:nf], p["fluid_coef"][:nf] = h.fluid_semi, h.fluid_coef
+    p["fluid_rho"], p["fluid_beta"], p["wind"] = h.fluid_rho, h.fluid_beta, h.wind
     return prm
 
 

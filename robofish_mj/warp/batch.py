@@ -127,12 +127,13 @@ def partition(params, *, device=None, compiled=None) -> list[list[int]]:
     """Indices of ``params`` grouped into batches that can share one MuJoCo Warp model (input order kept).
 
     Fish that differ only in per-world fields (masses, gains, fin and fluid parameters, ...)
-    share a group; e.g. other hull shapes (MuJoCo Warp's unbatched ``geom_fluid``) start a new one.
+    share a group; e.g. other hull shapes (MuJoCo Warp's unbatched ``geom_fluid``) or another
+    ``fluid.hull_forces`` start a new one.
     """
     compiled = compiled or _compile(params, device or default_device())
     groups: dict = {}
     for i, p in enumerate(params):
-        groups.setdefault(_unbatched_key(*compiled[p]), []).append(i)
+        groups.setdefault((p.fluid.hull_forces, _unbatched_key(*compiled[p])), []).append(i)
     return list(groups.values())
 
 
@@ -172,6 +173,8 @@ def put_fish(params, *, device=None, compiled=None):
             _per_world_fields(wm, wms, world_of, dataclasses.fields(mjw_types.Model), "", visual)
             _per_world_fields(wm.opt, [w.opt for w in wms], world_of, dataclasses.fields(type(wm.opt)), "opt.", visual)
         hyd = WarpHydro(mjmodels, distinct, world_of, device=device)
+    if hyd.hull_forces == "callback":
+        wm.has_fluid = False  # the callback computes the hull's fluid forces: MuJoCo Warp's fluid step (and its derivative) off
     wm.callback.passive = hyd
     return mjmodels, world_of, wm, hyd
 

@@ -7,6 +7,8 @@ The same laws as :mod:`robofish_mj.hydro` (the reference) and its numba twin
   equations): J^T M_A J into the mass matrix ``M`` (which MuJoCo Warp factors after the
   passive stage, so the smooth acceleration and the implicit integrator see M + M_A),
   Kirchhoff's explicit terms into ``qfrc_passive``;
+* the hull's ellipsoid fluid forces (``fluid.hull_forces = "callback"``; :func:`ellipsoid_fluid`, a port of
+  ``hydro.ellipsoid_fluid_core``), with MuJoCo Warp's own fluid step off (``put_fish``);
 * buoyancy: +rho V g (world z up) at each buoyant geom's centre (``hydro.Hydro.apply``);
 * fin lift F_J of Eq. (3) (sin a |cos a|, D4 in docs/model.md) at the fin centre along
   the plate normal, with the inflow from the fin's own velocity (or the paper's fixed U_m);
@@ -38,7 +40,7 @@ import warp as wp
 from mujoco_warp._src import smooth
 from mujoco_warp._src.support import jac_dof, jac_dot_dof
 
-__all__ = ["NOUT", "NREADOUT", "WarpHydro", "fin_forces", "fin_lift", "lighthill_coefficients", "evaluate_fin_forces", "added_mass_wrench"]
+__all__ = ["NOUT", "NREADOUT", "WarpHydro", "ellipsoid_fluid", "evaluate_ellipsoid_fluid", "fin_forces", "fin_lift", "lighthill_coefficients", "evaluate_fin_forces", "added_mass_wrench"]
 
 MAX_BUOY = 16  # buoyant geoms per fish, as robofish_mj.native.hydro_kernel
 NOUT = 11  # fin read-out of one evaluation: the layout of hydro.fin_forces_core's ``out``
@@ -214,6 +216,58 @@ def _added_mass(
 
 
 @wp.func
+def ellipsoid_fluid(w: wp.vec3, v: wp.vec3, s: wp.vec3, coef: wp.array[float], rho: float, beta: float) -> wp.spatial_vector:
+    """MuJoCo's ellipsoid fluid law on one geom, geom axes: (torque, force) = ``hydro.ellipsoid_fluid_core``.
+
+    A line-by-line port of that function (its docstring states the law): ``w``, ``v`` the angular
+    (rad/s) and linear (m/s) velocity of the geom centre relative to the water, ``s`` its semi-axes
+    (m), ``coef`` its ``geom_fluid`` row (12), ``rho`` (kg/m^3), ``beta`` (Pa s).
+    """
+    scale = coef[0]
+    c_blunt = coef[1]
+    c_slender = coef[2]
+    c_ang = coef[3]
+    c_kutta = coef[4]
+    c_magnus = coef[5]
+    pm = wp.vec3(rho * coef[6] * v[0], rho * coef[7] * v[1], rho * coef[8] * v[2])
+    L = wp.vec3(rho * coef[9] * w[0], rho * coef[10] * w[1], rho * coef[11] * w[2])
+    t = wp.cross(pm, v) + wp.cross(L, w)
+    f = wp.cross(pm, w)
+    volume = 4.0 / 3.0 * wp.pi * s[0] * s[1] * s[2]
+    d_max = wp.max(wp.max(s[0], s[1]), s[2])
+    d_min = wp.min(wp.min(s[0], s[1]), s[2])
+    d_mid = s[0] + s[1] + s[2] - d_max - d_min
+    a_max = wp.pi * d_max * d_mid
+    q = wp.vec3(s[1] * s[2], s[2] * s[0], s[0] * s[1])
+    denom = float(0.0)
+    num = float(0.0)
+    for i in range(3):
+        q2 = q[i] * q[i]
+        denom += q2 * q2 * v[i] * v[i]
+        num += q2 * v[i] * v[i]
+    speed = wp.length(v)
+    a_proj = float(0.0)
+    if num > 0.0:
+        a_proj = wp.pi * wp.sqrt(denom / num)
+    f_magnus = wp.cross(w, v) * (c_magnus * rho * volume)
+    f_kutta = wp.vec3(0.0)
+    if c_kutta != 0.0 and speed * denom > 0.0:
+        n = wp.vec3(q[0] * q[0] * v[0], q[1] * q[1] * v[1], q[2] * q[2] * v[2])
+        circ = wp.cross(n, v) * (c_kutta * rho * num / (speed * denom) * a_proj)
+        f_kutta = wp.cross(circ, v)
+    d_eq = 2.0 / 3.0 * (s[0] + s[1] + s[2])
+    i_max = 8.0 / 15.0 * wp.pi * d_mid * wp.pow(d_max, 4.0)
+    i0 = 8.0 / 15.0 * wp.pi * s[0] * wp.pow(wp.max(s[1], s[2]), 4.0)
+    i1 = 8.0 / 15.0 * wp.pi * s[1] * wp.pow(wp.max(s[2], s[0]), 4.0)
+    i2 = 8.0 / 15.0 * wp.pi * s[2] * wp.pow(wp.max(s[0], s[1]), 4.0)
+    mom = wp.vec3(w[0] * (c_ang * i0 + c_slender * (i_max - i0)), w[1] * (c_ang * i1 + c_slender * (i_max - i1)),
+                  w[2] * (c_ang * i2 + c_slender * (i_max - i2)))
+    drag_lin = beta * 3.0 * wp.pi * d_eq + rho * speed * (a_proj * c_blunt + c_slender * (a_max - a_proj))
+    drag_ang = beta * wp.pi * d_eq * d_eq * d_eq + rho * wp.length(mom)
+    return wp.spatial_vector((t - drag_ang * w) * scale, (f + f_magnus + f_kutta - drag_lin * v) * scale)
+
+
+@wp.func
 def _site_velocity(cvel: wp.spatial_vector, com: wp.vec3, point: wp.vec3) -> wp.vec3:
     """Linear velocity (m/s, world) of a point moving with a body: mj_objectVelocity's shift of cvel."""
     return wp.spatial_bottom(cvel) + wp.cross(wp.spatial_top(cvel), point - com)
@@ -260,10 +314,19 @@ def _apply_forces(
     site_xmat: wp.array2d[wp.mat33],
     geom_xpos: wp.array2d[wp.vec3],
     xmat: wp.array2d[wp.mat33],
+    geom_xmat: wp.array2d[wp.mat33],
     fin_body: int,
     fin_centre: int,
     fin_te: int,
     head: int,
+    nfluid: int,
+    fluid_geom: wp.array[int],
+    fluid_body: wp.array[int],
+    fluid_semi: wp.array[wp.vec3],
+    fluid_coef: wp.array2d[float],
+    fluid_rho: wp.array[float],
+    fluid_beta: wp.array[float],
+    wind: wp.array[wp.vec3],
     buoy_geom: wp.array[int],
     buoy_body: wp.array[int],
     buoyancy: wp.array2d[float],
@@ -276,8 +339,26 @@ def _apply_forces(
     qfrc_passive: wp.array2d[float],
     readout: wp.array2d[float],
 ):
-    """Buoyancy and fin forces of one world added to its qfrc_passive (J^T F, as mj_applyFT)."""
+    """The hull's fluid forces, buoyancy and fin forces of one world added to its qfrc_passive (J^T F, as
+    mj_applyFT). The fluid loop is ``hydro.Hydro.apply``'s (``nfluid`` = 0 with MuJoCo Warp's fluid step)."""
     worldid = wp.tid()
+    for k in range(nfluid):
+        g = fluid_geom[k]
+        b = fluid_body[k]
+        Rg = geom_xmat[worldid, g]
+        gp = geom_xpos[worldid, g]
+        gcom = subtree_com[worldid, body_rootid[b]]
+        cv = cvel[worldid, b]
+        RT = wp.transpose(Rg)
+        tf = ellipsoid_fluid(RT @ wp.spatial_top(cv), RT @ (_site_velocity(cv, gcom, gp) - wind[worldid]), fluid_semi[k],
+                             fluid_coef[k], fluid_rho[worldid], fluid_beta[worldid])
+        torque = Rg @ wp.spatial_top(tf)
+        force = Rg @ wp.spatial_bottom(tf)
+        for j in range(nv):
+            if body_isdofancestor[b, j] != 0:
+                cd = cdof[worldid, j]
+                ang = wp.spatial_top(cd)
+                qfrc_passive[worldid, j] += wp.dot(wp.spatial_bottom(cd) + wp.cross(ang, gp - gcom), force) + wp.dot(ang, torque)
     # effective masses 1 / (a^T M^-1 a) (kg)
     qc = float(0.0)
     qt = float(0.0)
@@ -373,6 +454,12 @@ class WarpHydro:
             raise ValueError(f"model has {nb} buoyant geoms; at most {MAX_BUOY} supported")
         self.nbuoy = nb
         self.added_mass = any(h.am_on for h in hs)
+        # the hull's fluid forces (fluid.hull_forces): from this callback, or MuJoCo Warp's fluid step
+        sources = {h.hull_forces for h in hs}
+        if len(sources) > 1:
+            raise ValueError("all fish of a Warp batch need the same fluid.hull_forces ('callback' or 'mujoco')")
+        self.hull_forces = sources.pop()
+        self.nfluid = len(h0.fluid_geoms)
         m_row = np.zeros(mjmodel.nC, dtype=np.int32)  # row of each nonzero of the CSR mass matrix
         for i in range(mjmodel.nv):
             m_row[mjmodel.M_rowadr[i]:mjmodel.M_rowadr[i] + mjmodel.M_rownnz[i]] = i
@@ -397,6 +484,13 @@ class WarpHydro:
             self._a_t = wp.zeros((nworld, self.nv), dtype=float)
             self._x_c = wp.zeros((nworld, self.nv), dtype=float)
             self._x_t = wp.zeros((nworld, self.nv), dtype=float)
+            self.fluid_geom = wp.array(np.asarray(h0.fluid_geoms, dtype=np.int32), dtype=int)
+            self.fluid_body = wp.array(np.asarray(h0.fluid_bodies, dtype=np.int32), dtype=int)
+            self.fluid_semi = wp.array(np.asarray(h0.fluid_semi, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3)
+            self.fluid_coef = wp.array(np.asarray(h0.fluid_coef, dtype=np.float32).reshape(-1, 12), dtype=float)
+            self.fluid_rho = wp.array(np.array([h.fluid_rho for h in per_world], dtype=np.float32), dtype=float)
+            self.fluid_beta = wp.array(np.array([h.fluid_beta for h in per_world], dtype=np.float32), dtype=float)
+            self.wind = wp.array(np.array([h.wind for h in per_world], dtype=np.float32).reshape(-1, 3), dtype=wp.vec3)
 
     def reset_limiter_count(self) -> None:
         """Start counting the limiter's activity afresh (``hydro.Hydro.reset_limiter_count``)."""
@@ -440,8 +534,9 @@ class WarpHydro:
             _apply_forces,
             dim=d.nworld,
             inputs=[m.nv, self.nbuoy, m.body_rootid, m.body_isdofancestor, d.subtree_com, d.cdof, d.cvel, d.site_xpos,
-                    d.site_xmat, d.geom_xpos, d.xmat, self.fin_body, self.fin_centre, self.fin_te, self.head,
-                    self.buoy_geom, self.buoy_body, self.buoyancy, self.fixed, self.fprm, self._a_c, self._a_t,
+                    d.site_xmat, d.geom_xpos, d.xmat, d.geom_xmat, self.fin_body, self.fin_centre, self.fin_te,
+                    self.head, self.nfluid, self.fluid_geom, self.fluid_body,
+                    self.fluid_semi, self.fluid_coef, self.fluid_rho, self.fluid_beta, self.wind, self.buoy_geom, self.buoy_body, self.buoyancy, self.fixed, self.fprm, self._a_c, self._a_t,
                     self._x_c, self._x_t],
             outputs=[d.qfrc_passive, self.readout],
         )
@@ -488,6 +583,43 @@ def evaluate_fin_forces(tau, n, head_x, v_centre, v_te, fixed_inflow, prm, *, de
             dim=k,
             inputs=[wp.array(vecs, dtype=wp.vec3), wp.array(np.asarray(fixed_inflow, dtype=np.int32), dtype=int),
                     wp.array(np.asarray(prm, dtype=np.float32), dtype=float)],
+            outputs=[out],
+        )
+        return out.numpy().astype(np.float64)
+
+
+@wp.kernel
+def _eval_ellipsoid_fluid(
+    lvel: wp.array2d[wp.vec3],
+    semi: wp.array[wp.vec3],
+    coef: wp.array2d[float],
+    prm: wp.array2d[float],
+    out: wp.array[wp.spatial_vector],
+):
+    i = wp.tid()
+    out[i] = ellipsoid_fluid(lvel[i, 0], lvel[i, 1], semi[i], coef[i], prm[i, 0], prm[i, 1])
+
+
+def evaluate_ellipsoid_fluid(lvel, semi, coef, rho, beta, *, device=None) -> np.ndarray:
+    """:func:`ellipsoid_fluid` on arrays (one thread per row), for checks against ``hydro.ellipsoid_fluid_core``.
+
+    Args:
+        lvel: (k, 6) [w; v] in geom axes (rad/s, m/s); semi: (k, 3) semi-axes (m); coef: (k, 12)
+            ``geom_fluid`` rows; rho, beta: (k,) density (kg/m^3) and viscosity (Pa s).
+
+    Returns:
+        (k, 6) float64 [torque; force] in geom axes (N m, N).
+    """
+    lvel = np.asarray(lvel, dtype=np.float32).reshape(-1, 2, 3)
+    k = len(lvel)
+    with wp.ScopedDevice(device):
+        out = wp.zeros(k, dtype=wp.spatial_vector)
+        wp.launch(
+            _eval_ellipsoid_fluid,
+            dim=k,
+            inputs=[wp.array(lvel, dtype=wp.vec3), wp.array(np.asarray(semi, dtype=np.float32), dtype=wp.vec3),
+                    wp.array(np.asarray(coef, dtype=np.float32), dtype=float),
+                    wp.array(np.stack([rho, beta], axis=1).astype(np.float32), dtype=float)],
             outputs=[out],
         )
         return out.numpy().astype(np.float64)
