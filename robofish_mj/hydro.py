@@ -323,7 +323,7 @@ class Hydro:
                              "none); set fluid.added_mass=False for this model")
         # Hull fluid forces (fluid.hull_forces): computed here, MuJoCo's fluid step off while installed
         fluid_geoms = _fluid_geoms(model) if p.fluid.hull_forces == "callback" else None
-        self.hull_forces = "callback" if fluid_geoms is not None and (model.opt.density or model.opt.viscosity) else "mujoco"
+        self.hull_forces = "callback" if fluid_geoms is not None else "mujoco"
         if self.hull_forces == "callback":
             self.fluid_geoms = fluid_geoms
         else:
@@ -332,7 +332,9 @@ class Hydro:
         self.fluid_semi = np.array([fluid_semi_axes(model.geom_size[g], model.geom_type[g]) for g in self.fluid_geoms]
                                    ).reshape(-1, 3)
         self.fluid_coef = np.array([model.geom_fluid[g] for g in self.fluid_geoms]).reshape(-1, 12)
-        self.fluid_rho, self.fluid_beta = float(model.opt.density), float(model.opt.viscosity)  # kg/m^3, Pa s
+        # kg/m^3, Pa s: the params' (what model.load wrote into opt), not opt's, which reads 0 while a model,
+        # or a copy made meanwhile, is installed
+        self.fluid_rho, self.fluid_beta = float(p.fluid.density), float(p.fluid.viscosity)
         self.wind = np.array(model.opt.wind, dtype=float)  # m/s, world
         self.geom_objtype = int(mujoco.mjtObj.mjOBJ_GEOM)
         self.m_rowadr = np.array(model.M_rowadr, dtype=np.int64)
@@ -588,7 +590,9 @@ def installed(model, params=None, *, native: bool = True):
     With ``params.fluid.hull_forces == "callback"`` (the default) the callback also computes the
     hull's ellipsoid fluid forces, and ``model.opt.density`` and ``model.opt.viscosity`` read 0
     inside the block (MuJoCo's own fluid step is off; ``Hydro.fluid_rho``, ``Hydro.fluid_beta``
-    hold the water's values, put back on exit).
+    hold the water's values, ``params.fluid``'s, put back on exit). A copy of the model made
+    inside the block carries the zeros: install it too (with its params), as every stepping path
+    of the package does.
 
     Yields:
         The :class:`Hydro` for the model (``last`` holds the fin read-out;

@@ -291,3 +291,26 @@ def test_callback_hull_forces_equal_mujocos(native, coef):
         results[src] = np.array(rows)
     ref = results["mujoco"]
     np.testing.assert_allclose(results["callback"], ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)))
+
+
+def test_a_copy_made_while_installed_gets_the_hull_forces_when_installed():
+    """A model copied inside installed() carries opt.density = 0 (dm_control's Physics.copy does this);
+    installed with its params it gets the same hull forces, and on exit the water's density back."""
+    import copy
+
+    p = DEFAULT
+    m = model.load(p)
+    d = mujoco.MjData(m)
+    _random_state(m, d, np.random.default_rng(2))
+    with hydro.installed(m, p, native=False):
+        mujoco.mj_forward(m, d)
+        ref = d.qfrc_passive.copy()
+        twin = copy.copy(m)
+    assert twin.opt.density == 0.0
+    d2 = mujoco.MjData(twin)
+    d2.qpos[:], d2.qvel[:] = d.qpos, d.qvel
+    with hydro.installed(twin, p, native=False) as h:
+        assert h.hull_forces == "callback" and h.fluid_rho == p.fluid.density
+        mujoco.mj_forward(twin, d2)
+    np.testing.assert_array_equal(d2.qfrc_passive, ref)
+    assert (twin.opt.density, twin.opt.viscosity) == (p.fluid.density, p.fluid.viscosity)
