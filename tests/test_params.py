@@ -18,6 +18,7 @@ from robofish_mj.params import DEFAULT, FishParams
         ({"masses__density_ratio": 0.0}, "masses.density_ratio"),
         ({"fluid__density": -1000.0}, "fluid.density"),
         ({"fluid__inflow": "sideways"}, "fluid.inflow"),
+        ({"fluid__hull_forces": "native"}, "fluid.hull_forces"),
         ({"fin__span": float("inf")}, "fin.span"),
         ({"servo__kp": 0.0}, "servo.kp"),
         ({"servo__drive": "hydraulic"}, "servo.drive"),
