@@ -1,7 +1,9 @@
-"""Hydrodynamics MuJoCo lacks: buoyancy and the caudal-fin forces.
+"""Hydrodynamics MuJoCo lacks: buoyancy, the caudal-fin forces and the added mass.
 
 Pure force laws (floats or numpy arrays, no simulator) first, then the passive
-callback that applies them to a MuJoCo model (see ``installed``).
+callback that applies them to a MuJoCo model (see ``installed``). By default the callback
+also evaluates the hull's ellipsoid fluid forces, MuJoCo's own law (``fluid.hull_forces``;
+docs/model.md, "Hull fluid forces in the callback").
 
 Frames. The force laws are written in the fin's own 2-D frame: n is the plate
 normal, t the chord direction; alpha is defined by w.n = U sin(alpha) and
@@ -283,7 +285,8 @@ def _fluid_geoms(model) -> np.ndarray | None:
 
 
 class Hydro:
-    """Buoyancy and fin forces for one compiled robofish model.
+    """Buoyancy, fin forces, added mass and (``hull_forces == "callback"``) the hull's fluid forces
+    for one compiled robofish model.
 
     Use through :func:`installed`. ``last`` holds the fin-force read-out of the
     latest evaluation: see :func:`fin_forces_core` for its layout.
@@ -332,9 +335,13 @@ class Hydro:
         self.fluid_semi = np.array([fluid_semi_axes(model.geom_size[g], model.geom_type[g]) for g in self.fluid_geoms]
                                    ).reshape(-1, 3)
         self.fluid_coef = np.array([model.geom_fluid[g] for g in self.fluid_geoms]).reshape(-1, 12)
-        # kg/m^3, Pa s: the params' (what model.load wrote into opt), not opt's, which reads 0 while a model,
-        # or a copy made meanwhile, is installed
-        self.fluid_rho, self.fluid_beta = float(p.fluid.density), float(p.fluid.viscosity)
+        # kg/m^3, Pa s: the model's, as MuJoCo's fluid step would use; the params' (what model.load wrote
+        # into opt) where opt reads 0 -- a copy made while its model was installed
+        self.opt_water = (float(model.opt.density), float(model.opt.viscosity))  # put back by installed()
+        if self.opt_water == (0.0, 0.0):
+            self.fluid_rho, self.fluid_beta = float(p.fluid.density), float(p.fluid.viscosity)
+        else:
+            self.fluid_rho, self.fluid_beta = self.opt_water
         self.wind = np.array(model.opt.wind, dtype=float)  # m/s, world
         self.geom_objtype = int(mujoco.mjtObj.mjOBJ_GEOM)
         self.m_rowadr = np.array(model.M_rowadr, dtype=np.int64)
@@ -399,7 +406,8 @@ class Hydro:
         return v
 
     def apply(self, m_ptr: int, d_ptr: int) -> None:
-        """Add the added mass to the mass matrix, then buoyancy and fin forces to qfrc_passive, of the mjData at d_ptr."""
+        """Add the added mass to the mass matrix, then the hull's fluid forces (if the callback's), buoyancy and
+        fin forces to qfrc_passive, of the mjData at d_ptr."""
         lib = mujoco_library()
         qfrc, site_xpos, site_xmat, geom_xpos, xmat, qvel, M, geom_xmat = self.views(d_ptr)
         qfrc_p = qfrc.ctypes.data_as(_DOUBLE_P)
@@ -571,7 +579,7 @@ def _refresh() -> None:
 
 @contextmanager
 def installed(model, params=None, *, native: bool = True):
-    """Install buoyancy + fin forces for ``model`` while the block runs.
+    """Install buoyancy, fin forces, added mass and the hull's fluid forces for ``model`` while the block runs.
 
     The callback adds to ``qfrc_passive`` (never overwrites), acts only on
     ``model`` (any other model gets the callback that was installed before, or
@@ -589,10 +597,12 @@ def installed(model, params=None, *, native: bool = True):
 
     With ``params.fluid.hull_forces == "callback"`` (the default) the callback also computes the
     hull's ellipsoid fluid forces, and ``model.opt.density`` and ``model.opt.viscosity`` read 0
-    inside the block (MuJoCo's own fluid step is off; ``Hydro.fluid_rho``, ``Hydro.fluid_beta``
-    hold the water's values, ``params.fluid``'s, put back on exit). A copy of the model made
-    inside the block carries the zeros: install it too (with its params), as every stepping path
-    of the package does.
+    inside the block (MuJoCo's own fluid step is off; the values found are put back on exit).
+    ``Hydro.fluid_rho`` and ``Hydro.fluid_beta`` hold the water the callback uses: the model's,
+    or ``params.fluid``'s where both read 0. That is a copy of the model made inside a block,
+    which carries the zeros: install it too, as every stepping path of the package does. The
+    callback takes ``opt.wind``, ``geom_fluid`` and the geom sizes at install; a change to them
+    inside the block is not seen (MuJoCo's step read them live).
 
     Yields:
         The :class:`Hydro` for the model (``last`` holds the fin read-out;
@@ -643,8 +653,7 @@ def installed(model, params=None, *, native: bool = True):
                 if entry[1] <= 0:
                     del _REGISTRY[model._address]
                     if entry[0].hull_forces == "callback":
-                        model.opt.density = entry[0].fluid_rho
-                        model.opt.viscosity = entry[0].fluid_beta
+                        model.opt.density, model.opt.viscosity = entry[0].opt_water
                     if entry[0].native:
                         from . import native as nat
 

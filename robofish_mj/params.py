@@ -172,7 +172,7 @@ class Fluid:
     # tandem ellipsoids MuJoCo's Kutta term gave a spurious mean vertical force (the
     # fish dived or rose 1.4-1.7 m in 10 s) and its Magnus term a speed-dependent
     # pitch-up (+13 deg at 0.4 m/s) beyond the ballast's authority. The fin's lift
-    # is in the callback; drag and the added-mass velocity terms stay MuJoCo's.
+    # is in the callback; drag and the added-mass velocity terms are the ellipsoid law's.
     hull_fluidcoef: tuple[float, float, float, float, float] = (0.1, 0.25, 1.5, 0.0, 0.0)
     # Who evaluates that ellipsoid model: "callback" = robofish's passive callback, the same law
     # as MuJoCo's term for term, taken explicitly (MuJoCo's own fluid model is switched off while

@@ -262,10 +262,12 @@ def test_fluid_geoms_refuses_a_body_mujoco_gives_its_inertia_box_model():
 
 
 @pytest.mark.parametrize("native", [False, True])
-@pytest.mark.parametrize("coef", [DEFAULT.fluid.hull_fluidcoef, (0.5, 0.3, 1.2, 1.0, 1.0)])
-def test_callback_hull_forces_equal_mujocos(native, coef):
+@pytest.mark.parametrize("coef,wind", [(DEFAULT.fluid.hull_fluidcoef, (0.0, 0.0, 0.0)),
+                                       ((0.5, 0.3, 1.2, 1.0, 1.0), (0.15, -0.1, 0.05))])
+def test_callback_hull_forces_equal_mujocos(native, coef, wind):
     """The whole passive force and qacc with the hull's fluid forces in the callback (Python and native) =
-    with MuJoCo's fluid model, to 1e-9 of their size; MuJoCo's fluid is off only inside the block."""
+    with MuJoCo's fluid model, to 1e-9 of their size, with lift and wind too; MuJoCo's fluid is off only
+    inside the block."""
     if native:
         pytest.importorskip("numba")
     rng = np.random.default_rng(7)
@@ -273,6 +275,7 @@ def test_callback_hull_forces_equal_mujocos(native, coef):
     for src in ("mujoco", "callback"):
         p = DEFAULT.replace(fluid__hull_forces=src, fluid__hull_fluidcoef=coef)
         m = model.load(p)
+        m.opt.wind = wind
         d = mujoco.MjData(m)
         if not states:
             for _ in range(6):
@@ -313,4 +316,31 @@ def test_a_copy_made_while_installed_gets_the_hull_forces_when_installed():
         assert h.hull_forces == "callback" and h.fluid_rho == p.fluid.density
         mujoco.mj_forward(twin, d2)
     np.testing.assert_array_equal(d2.qfrc_passive, ref)
-    assert (twin.opt.density, twin.opt.viscosity) == (p.fluid.density, p.fluid.viscosity)
+    assert (twin.opt.density, twin.opt.viscosity) == (0.0, 0.0)  # as found
+
+
+def test_installed_puts_back_the_water_it_found():
+    """Nested installs keep MuJoCo's fluid step off until the outer one ends, an exception inside the block
+    still puts the values back, and a model whose opt differs from its params keeps (and is computed with)
+    its own water."""
+    p = DEFAULT
+    m = model.load(p)
+    m.opt.density, m.opt.viscosity = 1020.0, 0.0011
+    with hydro.installed(m, p, native=False) as h:
+        assert (h.fluid_rho, h.fluid_beta) == (1020.0, 0.0011)
+        with hydro.installed(m, p, native=False):
+            assert m.opt.density == 0.0
+        assert (m.opt.density, m.opt.viscosity) == (0.0, 0.0)
+    assert (m.opt.density, m.opt.viscosity) == (1020.0, 0.0011)
+    with pytest.raises(ZeroDivisionError):
+        with hydro.installed(m, p, native=False):
+            1 / 0
+    assert (m.opt.density, m.opt.viscosity) == (1020.0, 0.0011)
+    # computed with the model's water: equal to MuJoCo's fluid step on the same model
+    d = mujoco.MjData(m)
+    _random_state(m, d, np.random.default_rng(4))
+    mujoco.mj_forward(m, d)
+    ref = d.qfrc_fluid.copy()
+    with hydro.installed(m, p, native=False) as h:
+        got = _core_qfrc(m, d, h.fluid_geoms, h.fluid_rho, h.fluid_beta, h.wind)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))

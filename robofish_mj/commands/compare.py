@@ -106,8 +106,9 @@ def measure_tow_drag(params=None, *, speeds=TOW_SPEEDS) -> dict:
 
     The rigid straight fish (keyframe ``rest``: tail joints at 0, joint rates 0) is given a
     forward velocity U along its own x; ``mj_forward`` with the hydrodynamics installed then
-    gives the passive hydrodynamic force on the free joint (MuJoCo's ellipsoid hull forces plus
-    the callback's fin forces, which vanish on the straight fish). No time stepping: the force
+    gives the passive hydrodynamic force on the free joint (the ellipsoid hull forces, from the
+    callback or MuJoCo as ``fluid.hull_forces`` says, plus the callback's fin forces, which vanish
+    on the straight fish). No time stepping: the force
     at a prescribed velocity is the tow force at that terminal speed.
 
     Returns:

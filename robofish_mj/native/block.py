@@ -4,8 +4,9 @@ The dm-control tasks act every 10 physics steps, but the tail's servo references
 every step (the beat). Written from Python every step they cost more than the physics. The
 task plans the rows of a whole control step at once (``robofish_mj.taildrive``), and a numba
 ``cfunc`` installed as ``mjcb_control`` copies row k into ``d.ctrl`` during step k of
-``mj_step(m, d, nstep=n)``: the env steps at 0.55x its physics with it, 0.41x without
-(``benchmarks/env_steps.py``). Results equal the per-step loop to the bit
+``mj_step(m, d, nstep=n)``: the env stepped at 0.55x its physics with it, 0.41x without
+(``benchmarks/env_steps.py``, before the hull's fluid forces moved into the callback and halved the
+physics' cost). Results equal the per-step loop to the bit
 (``tests/test_tasks.py`` checks it).
 
 The callback acts only on the (model, data) pairs armed through :class:`BlockControl`
