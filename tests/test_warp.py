@@ -27,10 +27,10 @@ needs_warp = pytest.mark.skipif(
 
 # The fish of the per-world checks: per-world fluid/fin parameters (callback arrays) and a
 # per-world model field (servo gains, fin span: masses, inertias, sizes, positions).
-WORLDS = (
+WORLDS = (  # the last two also differ in the water (per-world density and viscosity of the hull's fluid forces)
     DEFAULT,
-    DEFAULT.replace(fluid__inflow="fixed", fin__lift_scale=1.5),
-    DEFAULT.replace(fin__span=0.07, fin__reactive_scale=0.8, servo__kp=DEFAULT.servo.kp * 0.8),
+    DEFAULT.replace(fluid__inflow="fixed", fin__lift_scale=1.5, fluid__viscosity=0.002),
+    DEFAULT.replace(fin__span=0.07, fin__reactive_scale=0.8, servo__kp=DEFAULT.servo.kp * 0.8, fluid__density=1010.0),
 )
 
 
