@@ -24,6 +24,7 @@ from .hydro_core import (  # noqa: F401
     LAST_SIZE,
     add_lower_csr,
     added_mass_core,
+    MINVAL,
     data_field_offsets,
     ellipsoid_fluid_core,
     fin_forces_core,
@@ -270,8 +271,6 @@ def _fluid_geoms(model) -> np.ndarray | None:
     mass >= mjMINVAL that has one, and its inertia-box model to the other bodies with mass; the
     callback reproduces only the first, so a model with such a body keeps MuJoCo's fluid step.
     """
-    from .hydro_core import MINVAL
-
     geoms = []
     for b in range(model.nbody):
         if model.body_mass[b] < MINVAL:
@@ -327,10 +326,7 @@ class Hydro:
         # Hull fluid forces (fluid.hull_forces): computed here, MuJoCo's fluid step off while installed
         fluid_geoms = _fluid_geoms(model) if p.fluid.hull_forces == "callback" else None
         self.hull_forces = "callback" if fluid_geoms is not None else "mujoco"
-        if self.hull_forces == "callback":
-            self.fluid_geoms = fluid_geoms
-        else:
-            self.fluid_geoms = np.zeros(0, dtype=np.int64)
+        self.fluid_geoms = fluid_geoms if fluid_geoms is not None else np.zeros(0, dtype=np.int64)
         self.fluid_bodies = np.array([model.geom_bodyid[g] for g in self.fluid_geoms], dtype=np.int64)
         self.fluid_semi = np.array([fluid_semi_axes(model.geom_size[g], model.geom_type[g]) for g in self.fluid_geoms]
                                    ).reshape(-1, 3)
@@ -372,6 +368,7 @@ class Hydro:
         self._vel_c = np.zeros(6)
         self._vel_te = np.zeros(6)
         self._lvel = np.zeros(6)
+        self._lfrc = np.zeros(6)
         self._zero3 = np.zeros(3)
         self._jac = np.zeros((3, model.nv))
         self._a = np.zeros(model.nv)
@@ -421,7 +418,8 @@ class Hydro:
             lib.mj_objectVelocity(m_ptr, d_ptr, self.geom_objtype, g, P["_lvel"], 1)
             R = geom_xmat[g].reshape(3, 3)
             self._lvel[3:] -= R.T @ self.wind
-            lf = np.zeros(6)
+            lf = self._lfrc
+            lf[:] = 0.0
             ellipsoid_fluid_core(self._lvel, self.fluid_semi[k], self.fluid_coef[k], self.fluid_rho, self.fluid_beta, lf)
             self._force[:] = R @ lf[3:]
             self._torque[:] = R @ lf[:3]

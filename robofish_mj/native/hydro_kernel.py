@@ -157,14 +157,15 @@ if numba is not None:
             qfrc[i] += f[i]
 
     @numba.njit(cache=True)
-    def hull_fluid_kernel(m, d, prm, fns):
-        """The hull's ellipsoid fluid forces into qfrc_passive: as the loop in hydro.Hydro.apply."""
+    def hull_fluid_kernel(m, d, prm, fns, s):
+        """The hull's ellipsoid fluid forces into qfrc_passive: as the loop in hydro.Hydro.apply.
+
+        ``s``: scratch of at least 21 (apply_kernel's, whose entries 21: it leaves as they are): local
+        velocity 0:6, local torque and force 6:12, force 12:15, torque 15:18, point 18:21."""
         p = prm[0]
         qfrc = load_i64(d + p.qfrc_passive)
         geom_xpos = load_i64(d + p.geom_xpos)
         geom_xmat = load_i64(d + p.geom_xmat)
-        # scratch: local velocity 0:6, local torque and force 6:12, force 12:15, torque 15:18, point 18:21
-        s = np.zeros(21)
         sp = s.ctypes.data
         wx, wy, wz = p.wind[0], p.wind[1], p.wind[2]
         for k in range(p.nfluid):
@@ -206,18 +207,19 @@ if numba is not None:
         read-out into ``out`` (hydro_core.LAST_SIZE,).
         """
         p = prm[0]
+        # scratch: force 0:3, torque 3:6, point 6:9, v_centre 9:15, v_te 15:21, zero 21:24 (and the hull
+        # kernel's 0:21 before these)
+        s = np.zeros(24)
+        sp = s.ctypes.data
         if p.added_mass != 0:
             added_mass_kernel(m, d, prm, fns)
         if p.nfluid > 0:
-            hull_fluid_kernel(m, d, prm, fns)
+            hull_fluid_kernel(m, d, prm, fns, s)
         qfrc = load_i64(d + p.qfrc_passive)
         site_xpos = load_i64(d + p.site_xpos)
         site_xmat = load_i64(d + p.site_xmat)
         geom_xpos = load_i64(d + p.geom_xpos)
         xmat = load_i64(d + p.xmat)
-        # scratch: force 0:3, torque 3:6, point 6:9, v_centre 9:15, v_te 15:21, zero 21:24
-        s = np.zeros(24)
-        sp = s.ctypes.data
         for k in range(p.nbuoy):
             g = p.geoms[k]
             b = p.bodies[k]
