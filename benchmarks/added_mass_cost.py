@@ -8,10 +8,10 @@ drifts); the ratio on/off is the figure, by wall clock and by this process's CPU
 second is the steadier on a machine shared with other work). Bare MuJoCo (no callback) is
 measured in the same rotation for scale.
 
-``--profile`` adds where the added mass's time goes, at a swimming state, in CPU µs: the whole
-kernel (``native.hydro_kernel.added_mass_kernel``, once per implicitfast step) and its parts, ``mj_jac`` +
-``mj_jacDot`` + ``added_mass_core`` per buoyant geom, ``add_lower_csr`` and ``mj_factorM``,
-each called many times in a compiled (numba) loop.
+``--profile`` adds where the callback's time goes, at a swimming state, in CPU µs: the whole native
+callback, its added-mass kernel (``native.hydro_kernel.added_mass_kernel``) with its parts
+``added_mass_core`` (all buoyant geoms), ``add_lower_csr`` and ``mj_factorM``, and its hull fluid
+forces (``hull_fluid_kernel``), each called many times in a compiled (numba) loop.
 
     .venv/bin/python benchmarks/added_mass_cost.py [--nstep 10000] [--repeats 7] [--profile] [--json]
 """
@@ -84,26 +84,33 @@ def _cpu_us(fn, n: int, repeats: int = 5) -> float:
 
 
 def _compiled_loops():
-    """numba loops that call the kernel and each of its parts n times (no Python between calls)."""
+    """numba loops that call the callback's kernel and each of its parts n times (no Python between calls)."""
     import numba
 
-    from robofish_mj.native._ffi import call_passive, call_ptr5_int
-    from robofish_mj.native.hydro_kernel import add_lower_csr, added_mass_core, added_mass_kernel
+    from robofish_mj.native._ffi import call_passive
+    from robofish_mj.native.hydro_kernel import (add_lower_csr, added_mass_core, added_mass_kernel, apply_kernel,
+                                                 hull_fluid_kernel)
 
     @numba.njit
-    def kernel(n, m, d, prm, fns):
+    def whole(n, m, d, prm, out, fns):
         for _ in range(n):
-            added_mass_kernel(m, d, prm, fns)
+            apply_kernel(m, d, prm, out, fns)
 
     @numba.njit
-    def jac(n, fn, m, d, jacs, point, b):  # mj_jac or mj_jacDot, by address
+    def kernel(n, m, d, prm, fns, W):
         for _ in range(n):
-            call_ptr5_int(fn, m, d, jacs[0].ctypes.data, jacs[1].ctypes.data, point.ctypes.data, b)
+            added_mass_kernel(m, d, prm, fns, W)
 
     @numba.njit
-    def core(n, jacs, xm, mass, inertia, qvel, kirchhoff, A, f):
+    def hull(n, m, d, prm, fns, s, W, subtree_com):
         for _ in range(n):
-            added_mass_core(jacs[0], jacs[1], jacs[2], jacs[3], xm, mass, inertia, qvel, kirchhoff, A, f)
+            hull_fluid_kernel(m, d, prm, fns, s, W, subtree_com)
+
+    @numba.njit
+    def core(n, a, tree, geoms, bodies, mass, inertia, kirchhoff, scratch, W, A):
+        for _ in range(n):
+            added_mass_core(a[0], a[1], a[2], a[3], a[4], a[5], a[6], tree[0], tree[1], tree[2], tree[3], tree[4],
+                            tree[5], geoms, bodies, mass, inertia, kirchhoff, geoms.shape[0], scratch, W, A)
 
     @numba.njit
     def csr(n, M, A, rowadr, rownnz, colind):
@@ -115,7 +122,7 @@ def _compiled_loops():
         for _ in range(n):
             call_passive(fn, m, d)
 
-    return kernel, jac, core, csr, factor
+    return whole, kernel, hull, core, csr, factor
 
 
 def _table_record(m):
@@ -129,62 +136,68 @@ def _table_record(m):
 
 
 def profile(*, n: int = 20000) -> dict:
-    """CPU µs of the added-mass kernel and of its parts at a swimming state (one thread).
+    """CPU µs of the native passive callback and of its parts at a swimming state (one thread).
 
-    Each is called n times in a compiled loop (best of 5): the whole ``native.hydro_kernel.added_mass_kernel``
-    (once per implicitfast step), and per buoyant geom ``mj_jac``, ``mj_jacDot`` and
-    ``added_mass_core``, then ``add_lower_csr`` and ``mj_factorM`` once.
+    Each is called n times in a compiled loop (best of 5): the whole callback
+    (``native.hydro_kernel.apply_kernel``, once per implicitfast step), its added-mass kernel
+    (``added_mass_kernel``) and, inside that, ``added_mass_core`` (all buoyant geoms at once),
+    ``add_lower_csr`` and ``mj_factorM``; its hull fluid forces (``hull_fluid_kernel``). The rest of the
+    callback is buoyancy and the fin.
 
     Returns:
-        {nbuoy, kernel_us, mj_jac_us, mj_jacDot_us, added_mass_core_us (each per call, geoms
-        averaged), add_lower_csr_us, mj_factorM_us, parts_us (nbuoy (jac + jacDot + core) + csr +
-        factorM), other_us (kernel - parts: scratch allocation, reading pointers)}.
+        {nbuoy, callback_us, kernel_us, added_mass_core_us, add_lower_csr_us, mj_factorM_us, parts_us
+        (core + csr + factorM), other_us (kernel - parts: scratch allocation, reading pointers),
+        hull_us, buoyancy_fin_us (callback - kernel - hull)}.
     """
     p = DEFAULT
     m, _, state, ctrl = _rollout_setup(p, nstep=3000)
     d = mujoco.MjData(m)
-    loop_kernel, loop_jac, loop_core, loop_csr, loop_factor = _compiled_loops()
+    loop_whole, loop_kernel, loop_hull, loop_core, loop_csr, loop_factor = _compiled_loops()
     with hydro.installed(m, p, native=True) as hy:
         states, _ = rollout.rollout(m, d, state, ctrl)  # swim 3 s; time the calls at that state
         mujoco.mj_setState(m, d, states[0, -1], mujoco.mjtState.mjSTATE_FULLPHYSICS)
         mujoco.mj_forward(m, d)
         prm = _table_record(m)
         fns = hydro_kernel._HEAD[2:].copy()
-        f_jac, f_jacdot, f_factor = (int(fns[hydro_kernel._LIB_FUNCTIONS.index(k)]) for k in ("mj_jac", "mj_jacDot", "mj_factorM"))
+        f_factor = int(fns[hydro_kernel._LIB_FUNCTIONS.index("mj_factorM")])
         ma, da = m._address, d._address
-        M0 = d.M.copy()
-        kernel = _cpu_us(lambda k: loop_kernel(k, ma, da, prm, fns), n)  # adds to M each call
+        M0, q0 = d.M.copy(), d.qfrc_passive.copy()
+        out = np.zeros(hydro.LAST_SIZE)
+        s, W = np.zeros(12), np.zeros((m.nbody, 6))
+        com = d.subtree_com.copy()
+        timed = {
+            "callback": lambda k: loop_whole(k, ma, da, prm, out, fns),  # these add to M and qfrc_passive each call
+            "kernel": lambda k: loop_kernel(k, ma, da, prm, fns, W),
+            "hull": lambda k: loop_hull(k, ma, da, prm, fns, s, W, com),
+        }
+        us = {key: _cpu_us(fn, n) for key, fn in timed.items()}
         d.M[:] = M0
         mujoco.mj_factorM(m, d)
-        jacs = np.zeros((4, 3, m.nv))
-        A, f = np.zeros((m.nv, m.nv)), np.zeros(m.nv)
-        qvel = d.qvel.copy()
-        t_jac, t_dot, t_core = [], [], []
-        for k, (g, b) in enumerate(zip(hy.geoms, hy.bodies)):
-            pt, b = d.geom_xpos[g].copy(), int(b)
-            t_jac.append(_cpu_us(lambda k_: loop_jac(k_, f_jac, ma, da, jacs[0:2], pt, b), n))
-            t_dot.append(_cpu_us(lambda k_: loop_jac(k_, f_jacdot, ma, da, jacs[2:4], pt, b), n))
-            xm = d.xmat[b].copy()
-            t_core.append(_cpu_us(lambda k_: loop_core(k_, jacs, xm, hy.am_mass[k], hy.am_inertia[k], qvel,
-                                                        bool(hy.am_kirchhoff[k]), A, f), n))
+        arrays = tuple(np.ascontiguousarray(x) for x in (d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.xmat,
+                                                           d.geom_xpos, d.qvel))
+        A = np.zeros((m.nv, m.nv))
+        scratch = np.zeros(hydro.added_mass_scratch_size(m.nbody))
+        geoms, bodies = (np.asarray(x, dtype=np.int64) for x in (hy.geoms, hy.bodies))
+        core = _cpu_us(lambda k: loop_core(k, arrays, hy.tree, geoms, bodies, hy.am_mass, hy.am_inertia,
+                                           hy.am_kirchhoff.astype(np.int64), scratch, W, A), n)
         Mc = d.M.copy()
         csr = _cpu_us(lambda k: loop_csr(k, Mc, A, hy.m_rowadr, hy.m_rownnz, hy.m_colind), n)
         fac = _cpu_us(lambda k: loop_factor(k, f_factor, ma, da), n)
-        M0 = d.M.copy()  # the kernel once more after the parts (the machine drifts): the faster of the two
-        kernel = min(kernel, _cpu_us(lambda k: loop_kernel(k, ma, da, prm, fns), n))
-        d.M[:] = M0
-    nb = len(t_jac)
-    jac, jdot, core = float(np.mean(t_jac)), float(np.mean(t_dot)), float(np.mean(t_core))
-    parts = nb * (jac + jdot + core) + csr + fac
-    return {"nbuoy": nb, "kernel_us": kernel, "mj_jac_us": jac, "mj_jacDot_us": jdot, "added_mass_core_us": core,
-            "add_lower_csr_us": csr, "mj_factorM_us": fac, "parts_us": parts, "other_us": kernel - parts}
+        for key, fn in timed.items():  # once more after the parts (the machine drifts): the faster of the two
+            us[key] = min(us[key], _cpu_us(fn, n))
+        d.M[:], d.qfrc_passive[:] = M0, q0
+    parts = core + csr + fac
+    return {"nbuoy": len(hy.geoms), "callback_us": us["callback"], "kernel_us": us["kernel"],
+            "added_mass_core_us": core, "add_lower_csr_us": csr, "mj_factorM_us": fac, "parts_us": parts,
+            "other_us": us["kernel"] - parts, "hull_us": us["hull"],
+            "buoyancy_fin_us": us["callback"] - us["kernel"] - us["hull"]}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--nstep", type=int, default=10000, help="steps per timed rollout")
     ap.add_argument("--repeats", type=int, default=7, help="alternating rounds (best of each kept)")
-    ap.add_argument("--profile", action="store_true", help="also time the added-mass kernel and its parts")
+    ap.add_argument("--profile", action="store_true", help="also time the callback, its added-mass kernel and their parts")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     a = ap.parse_args()
     if a.nstep < 100 or a.repeats < 1:
@@ -204,10 +217,10 @@ def main() -> None:
           f"(added mass costs {out['added_cpu_us_per_step']:.1f} CPU us a step)")
     if a.profile:
         pr = out["profile"]
-        nb = pr["nbuoy"]
-        print(f"profile, CPU us in compiled loops: added_mass_kernel {pr['kernel_us']:.2f} per step; parts: "
-              f"{nb} x (mj_jac {pr['mj_jac_us']:.2f} + mj_jacDot {pr['mj_jacDot_us']:.2f} + added_mass_core "
-              f"{pr['added_mass_core_us']:.2f}) + add_lower_csr {pr['add_lower_csr_us']:.2f} + mj_factorM "
+        print(f"profile, CPU us in compiled loops: the whole callback {pr['callback_us']:.2f} per step = added mass "
+              f"{pr['kernel_us']:.2f} + hull fluid forces {pr['hull_us']:.2f} + buoyancy and fin "
+              f"{pr['buoyancy_fin_us']:.2f}; added mass: added_mass_core {pr['added_mass_core_us']:.2f} "
+              f"({pr['nbuoy']} geoms) + add_lower_csr {pr['add_lower_csr_us']:.2f} + mj_factorM "
               f"{pr['mj_factorM_us']:.2f} = {pr['parts_us']:.2f}; rest {pr['other_us']:.2f}")
 
 

@@ -14,7 +14,8 @@ The criterion is 2 % of the 0.25 ms value (``--tol``) for the speed, the RMSE an
 time. Every closed-loop run records every 10 ms (record_every = T_s / dt), so all steps see the
 same samples.
 
-Then the cost, measured alternately in this process (``--repeats`` rounds, best of each): wall
+Then the cost, measured alternately in this process (``--repeats`` rounds, best of each, and the median
+of the rounds' own ratios): wall
 time per simulated second of P2's closed loop (20 s, compiled loop, set-up excluded) at every
 step, and of bare MuJoCo stepping the default fish at implicitfast, 1 ms, no callback (the open-loop
 forward controls through ``mujoco.rollout``, one thread).
@@ -32,6 +33,7 @@ import argparse
 import json
 import math
 import os
+import statistics
 import sys
 import time
 from contextlib import contextmanager
@@ -153,20 +155,25 @@ def bare_stepper(nstep: int):
 
 
 def timing(integrator: str, dts_ms: list, repeats: int, hull: str = DEFAULT.fluid.hull_forces) -> dict:
-    """Best simulated-s-per-wall-s of P2's closed loop at each step and of bare MuJoCo, alternated."""
+    """Best simulated-s-per-wall-s of P2's closed loop at each step and of bare MuJoCo, alternated; also each
+    round's ratio (bare and the closed loop measured next to each other), whose median is the steadier figure
+    when the machine's speed drifts between rounds."""
     bare = bare_stepper(int(round(TIMING_S / 0.001)))
     plist = {dt: at(integrator, dt, hull) for dt in dts_ms}
     experiments.run_track("p2", params=plist[dts_ms[0]], duration=1.0)  # load the compiled loop first
-    best = {"bare": 0.0, **{dt: 0.0 for dt in dts_ms}}
+    rounds = []  # per round: bare, then each step's rate
     for _ in range(repeats):
-        best["bare"] = max(best["bare"], bare())
+        r = {"bare": bare()}
         for dt in dts_ms:
             tr = experiments.run_track("p2", params=plist[dt], duration=TIMING_S,
                                       record_every=steps_per(SAMPLE_S, dt))
-            best[dt] = max(best[dt], TIMING_S / tr.wall_time_s)
+            r[dt] = TIMING_S / tr.wall_time_s
+        rounds.append(r)
+    best = {k: max(r[k] for r in rounds) for k in rounds[0]}
     return {"bare_sim_s_per_wall_s": best["bare"],
             "p2_sim_s_per_wall_s": {dt: best[dt] for dt in dts_ms},
-            "ratio_to_bare": {dt: best[dt] / best["bare"] for dt in dts_ms}}
+            "ratio_to_bare": {dt: best[dt] / best["bare"] for dt in dts_ms},
+            "ratio_to_bare_rounds": {dt: [r[dt] / r["bare"] for r in rounds] for dt in dts_ms}}
 
 
 def fmt(out: dict) -> str:
@@ -271,7 +278,8 @@ def main() -> None:
                 tim = timing(integ, dts, a.repeats, hull)
                 res["timing"] = {"bare_sim_s_per_wall_s": tim["bare_sim_s_per_wall_s"],
                                  "p2_sim_s_per_wall_s": {str(k): v for k, v in tim["p2_sim_s_per_wall_s"].items()},
-                                 "ratio_to_bare": {str(k): v for k, v in tim["ratio_to_bare"].items()}}
+                                 "ratio_to_bare": {str(k): v for k, v in tim["ratio_to_bare"].items()},
+                                 "ratio_to_bare_rounds": {str(k): v for k, v in tim["ratio_to_bare_rounds"].items()}}
             out["integrators"][label] = res
     if not a.load:
         out["load_average_end"] = list(os.getloadavg())
@@ -284,8 +292,11 @@ def main() -> None:
     print(fmt(out))
     for integ, res in out["integrators"].items():
         for dt, rate in res.get("timing", {}).get("p2_sim_s_per_wall_s", {}).items():
+            rounds = res["timing"].get("ratio_to_bare_rounds", {}).get(dt)
+            per_round = ("" if not rounds else f" (best of each); per round: median {statistics.median(rounds):.2f}x, "
+                         + " ".join(f"{x:.2f}" for x in rounds))
             print(f"{integ} {dt} ms: P2 closed loop {rate:.1f} sim s / wall s, "
-                  f"{res['timing']['ratio_to_bare'][dt]:.2f} x bare MuJoCo")
+                  f"{res['timing']['ratio_to_bare'][dt]:.2f} x bare MuJoCo{per_round}")
     for integ, res in out["integrators"].items():
         if "timing" in res:
             print(f"{integ}: bare MuJoCo (implicitfast, 1 ms, no callback) "

@@ -23,7 +23,9 @@ from .hydro_core import (  # noqa: F401
     DATA_FIELDS,
     LAST_SIZE,
     add_lower_csr,
+    add_wrench_core,
     added_mass_core,
+    added_mass_scratch_size,
     MINVAL,
     data_field_offsets,
     ellipsoid_fluid_core,
@@ -31,10 +33,13 @@ from .hydro_core import (  # noqa: F401
     fin_normal_force_core,
     lighthill_coefficients,
     mujoco_library,
+    wrench_to_qfrc_core,
 )
 
 __all__ = [
     "added_mass_core",
+    "add_wrench_core",
+    "wrench_to_qfrc_core",
     "ellipsoid_fluid_core",
     "fluid_semi_axes",
     "added_mass_table",
@@ -362,39 +367,39 @@ class Hydro:
             fin.reactive_scale,
         )
         # scratch buffers and their ctypes pointers
-        self._force = np.zeros(3)
-        self._torque = np.zeros(3)
-        self._point = np.zeros(3)
         self._vel_c = np.zeros(6)
         self._vel_te = np.zeros(6)
         self._lvel = np.zeros(6)
         self._lfrc = np.zeros(6)
-        self._zero3 = np.zeros(3)
         self._jac = np.zeros((3, model.nv))
         self._a = np.zeros(model.nv)
         self._x = np.zeros(model.nv)
-        self._jacs = np.zeros((4, 3, model.nv))  # jacp, jacr, jacp_dot, jacr_dot
         self._am_A = np.zeros((model.nv, model.nv))
-        self._am_f = np.zeros(model.nv)
+        self._am_scratch = np.zeros(added_mass_scratch_size(model.nbody))
+        self._W = np.zeros((model.nbody, 6))  # spatial force per body (add_wrench_core)
+        # the kinematic tree added_mass_core walks
+        self.tree = tuple(np.array(a, dtype=np.int64) for a in (
+            model.body_parentid, model.body_rootid, model.body_dofadr, model.body_dofnum, model.dof_bodyid,
+            model.dof_parentid))
         self.dt = float(model.opt.timestep)
         self._ptr = {
             k: getattr(self, k).ctypes.data_as(_DOUBLE_P)
-            for k in ("_force", "_torque", "_point", "_vel_c", "_vel_te", "_lvel", "_zero3", "_jac", "_a", "_x")
+            for k in ("_vel_c", "_vel_te", "_lvel", "_jac", "_a", "_x")
         }
-        self._ptr.update({f"_jacs{i}": self._jacs[i].ctypes.data_as(_DOUBLE_P) for i in range(4)})
 
     def _field(self, d_ptr: int, name: str, rows: int, width: int) -> np.ndarray:
         addr = ctypes.c_void_p.from_address(d_ptr + self.offsets[name]).value
         return np.ctypeslib.as_array((ctypes.c_double * (rows * width)).from_address(addr)).reshape(rows, width)
 
     def views(self, d_ptr: int) -> tuple:
-        """numpy views (qfrc_passive, site_xpos, site_xmat, geom_xpos, xmat) of the mjData at d_ptr."""
+        """numpy views of the mjData at d_ptr's DATA_FIELDS, in their order."""
         qpos_ptr = ctypes.c_void_p.from_address(d_ptr + self.offsets["qpos"]).value
         cached = self._views.get(d_ptr)
         if cached is not None and cached[0] == qpos_ptr:
             return cached[1]
         rows = {"qfrc_passive": self.nv, "site_xpos": self.nsite, "site_xmat": self.nsite, "geom_xpos": self.ngeom,
-                "xmat": self.nbody, "qvel": self.nv, "M": self.nC, "geom_xmat": self.ngeom}
+                "xmat": self.nbody, "qvel": self.nv, "M": self.nC, "geom_xmat": self.ngeom, "cdof": self.nv,
+                "cdof_dot": self.nv, "cvel": self.nbody, "subtree_com": self.nbody}
         v = tuple(self._field(d_ptr, name, rows[name], w) for name, w in DATA_FIELDS)
         with self._lock:
             if len(self._views) > 64:
@@ -404,13 +409,20 @@ class Hydro:
 
     def apply(self, m_ptr: int, d_ptr: int) -> None:
         """Add the added mass to the mass matrix, then the hull's fluid forces (if the callback's), buoyancy and
-        fin forces to qfrc_passive, of the mjData at d_ptr."""
+        fin forces to qfrc_passive, of the mjData at d_ptr.
+
+        Every force goes into one spatial force per body (:func:`add_wrench_core`), mapped to generalised
+        forces once at the end (:func:`wrench_to_qfrc_core`): what one mj_applyFT per force gives, in one
+        pass over the tree."""
         lib = mujoco_library()
-        qfrc, site_xpos, site_xmat, geom_xpos, xmat, qvel, M, geom_xmat = self.views(d_ptr)
-        qfrc_p = qfrc.ctypes.data_as(_DOUBLE_P)
+        views = self.views(d_ptr)
+        qfrc, site_xpos, site_xmat, geom_xpos, xmat, qvel, M, geom_xmat, cdof, cdof_dot, cvel, subtree_com = views
+        parent, root, _, _, dof_body, _ = self.tree
+        W = self._W
+        W[:] = 0.0
         P = self._ptr
         if self.am_on:
-            self.add_added_mass(lib, m_ptr, d_ptr, qfrc[:, 0], geom_xpos, xmat, qvel[:, 0], M[:, 0])
+            self.add_added_mass(lib, m_ptr, d_ptr, views, W)
         # Hull fluid forces (fluid.hull_forces = "callback"): MuJoCo's ellipsoid model per geom, its
         # local velocity relative to the wind, the local force and torque rotated to world axes.
         for k in range(len(self.fluid_geoms)):
@@ -421,15 +433,11 @@ class Hydro:
             lf = self._lfrc
             lf[:] = 0.0
             ellipsoid_fluid_core(self._lvel, self.fluid_semi[k], self.fluid_coef[k], self.fluid_rho, self.fluid_beta, lf)
-            self._force[:] = R @ lf[3:]
-            self._torque[:] = R @ lf[:3]
-            self._point[:] = geom_xpos[g]
-            lib.mj_applyFT(m_ptr, d_ptr, P["_force"], P["_torque"], P["_point"], int(self.fluid_bodies[k]), qfrc_p)
+            add_wrench_core(W, int(self.fluid_bodies[k]), geom_xpos[g], *(R @ lf[3:]), *(R @ lf[:3]), subtree_com, root)
         # Buoyancy: -rho V g at each hull geom's centre of volume (world z up).
         for k in range(len(self.geoms)):
-            self._force[:] = (0.0, 0.0, self.buoyancy[k])
-            self._point[:] = geom_xpos[self.geoms[k]]
-            lib.mj_applyFT(m_ptr, d_ptr, P["_force"], P["_zero3"], P["_point"], int(self.bodies[k]), qfrc_p)
+            add_wrench_core(W, int(self.bodies[k]), geom_xpos[self.geoms[k]], 0.0, 0.0, self.buoyancy[k], 0.0, 0.0, 0.0,
+                            subtree_com, root)
         ids = self.ids
         lib.mj_objectVelocity(m_ptr, d_ptr, self.site_objtype, ids.fin_centre, P["_vel_c"], 0)
         lib.mj_objectVelocity(m_ptr, d_ptr, self.site_objtype, ids.fin_te, P["_vel_te"], 0)
@@ -441,37 +449,29 @@ class Hydro:
         fin_forces_core(fxmat, xmat[ids.head], self._vel_c[3:], self._vel_te[3:], out, *self.fin_args, self.dt, m_c, m_te)
         out[11] += 1.0
         out[12] += out[10] > 1.0
-        # One call: lift + reactive at the fin centre, plus the reactive force's moment arm.
+        # Lift + reactive at the fin centre, plus the reactive force's moment arm.
         pc = site_xpos[ids.fin_centre]
         arm = site_xpos[ids.fin_te] - pc
-        self._force[:] = out[0:3] + out[3:6]
-        self._torque[:] = np.cross(arm, out[3:6])
-        self._point[:] = pc
-        lib.mj_applyFT(m_ptr, d_ptr, P["_force"], P["_torque"], P["_point"], ids.fin_body, qfrc_p)
+        add_wrench_core(W, ids.fin_body, pc, *(out[0:3] + out[3:6]), *np.cross(arm, out[3:6]), subtree_com, root)
+        wrench_to_qfrc_core(W, cdof, parent, dof_body, qfrc[:, 0])
 
-    def add_added_mass(self, lib, m_ptr, d_ptr, qfrc, geom_xpos, xmat, qvel, M) -> None:
-        """Added mass of every buoyant geom into mjData.M (refactored) and its explicit terms into qfrc.
+    def add_added_mass(self, lib, m_ptr, d_ptr, views, W) -> None:
+        """Added mass of every buoyant geom into mjData.M (refactored) and its explicit terms into the bodies'
+        spatial forces W.
 
         The passive callback runs after MuJoCo has built and factorised M for this step and
         before anything solves with it (the smooth acceleration, the constraint solver, the
         implicit integrators' M - dt D): adding to M and refactorising here puts M + M_A in
-        all of them (docs/model.md, "Added mass").
+        all of them (docs/model.md, "Added mass"). ``views``: :meth:`views` of the mjData.
         """
-        P = self._ptr
-        A, f = self._am_A, self._am_f
+        _, _, _, geom_xpos, xmat, qvel, M, _, cdof, cdof_dot, cvel, subtree_com = views
+        A = self._am_A
         A[:] = 0.0
-        f[:] = 0.0
-        for k in range(len(self.geoms)):
-            body = int(self.bodies[k])
-            self._point[:] = geom_xpos[self.geoms[k]]
-            lib.mj_jac(m_ptr, d_ptr, P["_jacs0"], P["_jacs1"], P["_point"], body)
-            lib.mj_jacDot(m_ptr, d_ptr, P["_jacs2"], P["_jacs3"], P["_point"], body)
-            j = self._jacs
-            added_mass_core(j[0], j[1], j[2], j[3], xmat[body], self.am_mass[k], self.am_inertia[k], qvel,
-                            self.am_kirchhoff[k] != 0, A, f)
-        add_lower_csr(M, A, self.m_rowadr, self.m_rownnz, self.m_colind)
+        added_mass_core(cdof, cdof_dot, cvel, subtree_com, xmat, geom_xpos, qvel[:, 0], *self.tree, self.geoms,
+                        self.bodies, self.am_mass, self.am_inertia, self.am_kirchhoff, len(self.geoms),
+                        self._am_scratch, W, A)
+        add_lower_csr(M[:, 0], A, self.m_rowadr, self.m_rownnz, self.m_colind)
         lib.mj_factorM(m_ptr, d_ptr)
-        qfrc += f
 
     def effective_mass(self, lib, m_ptr: int, d_ptr: int, site: int, direction: np.ndarray) -> float:
         """1 / (a^T M^-1 a), a = J_site^T direction: the model's mass felt at a site along a unit direction (kg)."""

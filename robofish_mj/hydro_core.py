@@ -19,7 +19,10 @@ __all__ = [
     "LAST_SIZE",
     "fin_forces_core",
     "added_mass_core",
+    "added_mass_scratch_size",
     "add_lower_csr",
+    "add_wrench_core",
+    "wrench_to_qfrc_core",
     "ellipsoid_fluid_core",
     "fin_normal_force_core",
     "lighthill_coefficients",
@@ -124,98 +127,188 @@ def fin_forces_core(
     out[10] = max(ratio_lift, ratio_te)
 
 
-def added_mass_core(jacp, jacr, jacp_dot, jacr_dot, xmat, mass, inertia, qvel, kirchhoff, A, f):
-    """One body's added mass in the equations of motion: adds to the mass matrix A and force f.
+def added_mass_scratch_size(nbody):
+    """Length of :func:`added_mass_core`'s ``scratch`` for a model of ``nbody`` bodies (the world included)."""
+    return 42 * nbody + 66
 
-    The fluid's reaction on a body with added mass M_A and inertia I_A (body axes, at the
-    point the Jacobians refer to) is Kirchhoff's (Lamb 1932, §124; Fossen's Eq. 17 form):
+
+def added_mass_core(cdof, cdof_dot, cvel, subtree_com, xmat, points, qvel, body_parentid, body_rootid, body_dofadr,
+                    body_dofnum, dof_bodyid, dof_parentid, point_rows, bodies, mass, inertia, kirchhoff, ngeom, scratch,
+                    W, A):
+    """The added mass of ``ngeom`` geoms in the equations of motion: adds to the mass matrix A and to the bodies'
+    spatial forces W (:func:`wrench_to_qfrc_core` maps those to generalised forces).
+
+    The fluid's reaction on a body with added mass M_A and inertia I_A (body axes, at a point p) is
+    Kirchhoff's (Lamb 1932, §124; Fossen's Eq. 17 form):
 
         F = -M_A dv/dt - w x (M_A v),   T = -I_A dw/dt - v x (M_A v) - w x (I_A w),
 
-    with v, w the body-frame velocity of the point through still water and d/dt taken in
-    the body frame: dv/dt = R^T (J_p qacc + dJ_p qvel) - w x v, dw/dt = R^T (J_r qacc + dJ_r qvel).
-    The qacc terms are implicit: J_p^T R M_A R^T J_p + J_r^T R I_A R^T J_r is added to A, so the
-    solver gets (M + A) qacc and no step lags. Everything else is explicit in velocities and
-    goes into f. ``kirchhoff`` False leaves out the velocity-product terms w x (M_A v),
-    v x (M_A v), w x (I_A w), for bodies whose geom MuJoCo's ellipsoid model already gives them.
+    with v, w the body-frame velocity of p through still water and d/dt taken in the body frame:
+    dv/dt = R^T (J_p qacc + dJ_p qvel) - w x v, dw/dt = R^T (J_r qacc + dJ_r qvel). The qacc terms are
+    implicit: sum_k J_p^T R M_A R^T J_p + J_r^T R I_A R^T J_r is added to A, so the solver gets
+    (M + A) qacc and no step lags. Everything else is explicit in velocities and goes into W.
+    ``kirchhoff[k]`` 0 leaves out the velocity-product terms w x (M_A v), v x (M_A v), w x (I_A w),
+    for geoms whose velocity products MuJoCo's ellipsoid model already gives.
+
+    Computed on MuJoCo's kinematic tree instead of with one Jacobian per geom (Featherstone 2008,
+    §6.2, the composite-rigid-body algorithm that builds M itself): each geom's added mass becomes a
+    6x6 spatial inertia S_k about its tree's centre of mass o (MuJoCo's com-based frame: world axes,
+    [angular; linear]), and its explicit force a spatial force there (as :func:`add_wrench_core`); the
+    inertias are summed over subtrees (C), then A[i, j] = cdof_j . (C_body(i) cdof_i) for j = i and its
+    ancestor dofs.
+    The point's velocity and its acceleration at qacc = 0 come from MuJoCo's cvel and cdof_dot:
+    v_p = v_o + w x r and a_p = a_o + dw x r + w x v_p, r = p - o, with (dw, a_o) = sum of
+    cdof_dot qvel over the body's ancestor dofs (the same as mj_jac / mj_jacDot, to round-off).
 
     Args:
-        jacp, jacr: translational and rotational Jacobians of the point, world (3, nv).
-        jacp_dot, jacr_dot: their time derivatives (3, nv).
-        xmat: body orientation, row-major (9,) (columns = body axes in world).
-        mass, inertia: M_A and I_A diagonals in body axes (kg, kg m^2), (3,).
+        cdof, cdof_dot: mjData's (nv, 6); cvel: (nbody, 6); subtree_com: (nbody, 3); xmat: (nbody, 9) row-major
+            body orientations (columns = body axes in world); points: (n, 3) positions (m), e.g. mjData.geom_xpos.
         qvel: generalised velocities (nv,).
-        kirchhoff: add the velocity-product terms too.
+        body_parentid, body_rootid, body_dofadr, body_dofnum, dof_bodyid, dof_parentid: mjModel's tree.
+        point_rows, bodies: per added-mass geom, the row of ``points`` that is its p (its centre) and the body
+            it moves with, whose axes hold M_A, I_A.
+        mass, inertia: (>= ngeom, 3) M_A (kg) and I_A (kg m^2) diagonals in body axes.
+        kirchhoff: (>= ngeom,) 1 = add the velocity-product terms too.
+        ngeom: how many of the rows above to use.
+        scratch: (>= added_mass_scratch_size(nbody),) float64 work space, overwritten.
+        W: (nbody, 6) spatial forces (N m, N) about each body's tree's centre of mass, added to in place.
         A: (nv, nv) dense mass-matrix increment, added to in place (lower triangle only).
-        f: (nv,) generalised force, added to in place.
     """
+    nbody = cvel.shape[0]
     nv = qvel.shape[0]
-    # Only the dofs that move the point have nonzero Jacobian columns (its body's ancestors): the
-    # sums below run over those (nz), which leaves every result as it is.
-    nz = np.zeros(nv, dtype=np.int64)
-    n = 0
-    for j in range(nv):
-        if (jacp[0, j] != 0.0 or jacp[1, j] != 0.0 or jacp[2, j] != 0.0 or jacr[0, j] != 0.0 or jacr[1, j] != 0.0
-                or jacr[2, j] != 0.0 or jacp_dot[0, j] != 0.0 or jacp_dot[1, j] != 0.0 or jacp_dot[2, j] != 0.0
-                or jacr_dot[0, j] != 0.0 or jacr_dot[1, j] != 0.0 or jacr_dot[2, j] != 0.0):
-            nz[n] = j
-            n += 1
-    # The point's velocities and the dJ qvel terms in world axes first (J qvel), then in body axes
-    # (R^T): v, w (m/s, rad/s), ab = R^T dJ_p qvel (m/s^2), alb = R^T dJ_r qvel (rad/s^2). Loops, not
-    # matrix products: compiled, they leave out BLAS calls on 3 x nv matrices.
-    s = np.zeros((8, 3))  # rows: J_p qvel, J_r qvel, dJ_p qvel, dJ_r qvel (world); v, w, ab, alb (body)
-    for r in range(3):
-        for k in range(n):
-            j = nz[k]
+    acc = scratch[0:6 * nbody].reshape(nbody, 6)  # bias spatial acceleration of each body (qacc = 0)
+    C = scratch[6 * nbody:42 * nbody].reshape(nbody, 6, 6)  # spatial inertia about o, summed over the subtree
+    Mw = scratch[42 * nbody:42 * nbody + 9].reshape(3, 3)  # M_w, I_w, [r]x, Q = [r]x M_w of one geom; C cdof_i
+    Iw = scratch[42 * nbody + 9:42 * nbody + 18].reshape(3, 3)
+    X = scratch[42 * nbody + 18:42 * nbody + 27].reshape(3, 3)
+    Q = scratch[42 * nbody + 27:42 * nbody + 36].reshape(3, 3)
+    Ci = scratch[42 * nbody + 36:42 * nbody + 42]
+    V = scratch[42 * nbody + 42:42 * nbody + 66].reshape(8, 3)  # one geom's velocities, world then body axes
+    for i in range(42 * nbody):
+        scratch[i] = 0.0
+    for b in range(1, nbody):  # bodies come after their parents
+        pb = body_parentid[b]
+        for c in range(6):
+            acc[b, c] = acc[pb, c]
+        for j in range(body_dofadr[b], body_dofadr[b] + body_dofnum[b]):
             q = qvel[j]
-            s[0, r] += jacp[r, j] * q
-            s[1, r] += jacr[r, j] * q
-            s[2, r] += jacp_dot[r, j] * q
-            s[3, r] += jacr_dot[r, j] * q
-    for c in range(3):  # xmat row-major: R[r, c] = xmat[3 r + c]
-        x0, x1, x2 = xmat[c], xmat[3 + c], xmat[6 + c]
-        for k in range(4):
-            s[4 + k, c] = x0 * s[k, 0] + x1 * s[k, 1] + x2 * s[k, 2]
-    v, w, ab, alb = s[4], s[5], s[6], s[7]
-    # B = R^T J: the Jacobians in body axes, for the mass-matrix term and the generalised force
-    Bp = np.zeros((3, nv))
-    Br = np.zeros((3, nv))
-    for c in range(3):
-        x0, x1, x2 = xmat[c], xmat[3 + c], xmat[6 + c]
-        for k in range(n):
-            j = nz[k]
-            Bp[c, j] = x0 * jacp[0, j] + x1 * jacp[1, j] + x2 * jacp[2, j]
-            Br[c, j] = x0 * jacr[0, j] + x1 * jacr[1, j] + x2 * jacr[2, j]
-    # implicit part: A += B_p^T M_A B_p + B_r^T I_A B_r (lower triangle; nz is ascending, so j <= i)
-    for a in range(n):
-        i = nz[a]
-        for b in range(a + 1):
-            j = nz[b]
-            A[i, j] += (mass[0] * Bp[0, i] * Bp[0, j] + mass[1] * Bp[1, i] * Bp[1, j] + mass[2] * Bp[2, i] * Bp[2, j]
-                        + inertia[0] * Br[0, i] * Br[0, j] + inertia[1] * Br[1, i] * Br[1, j]
-                        + inertia[2] * Br[2, i] * Br[2, j])
-    # explicit part of -M_A dv/dt with dv/dt = R^T(J_p qacc + dJ_p qvel) - w x v
-    wxv0 = w[1] * v[2] - w[2] * v[1]
-    wxv1 = w[2] * v[0] - w[0] * v[2]
-    wxv2 = w[0] * v[1] - w[1] * v[0]
-    F0 = -mass[0] * (ab[0] - wxv0)
-    F1 = -mass[1] * (ab[1] - wxv1)
-    F2 = -mass[2] * (ab[2] - wxv2)
-    T0 = -inertia[0] * alb[0]
-    T1 = -inertia[1] * alb[1]
-    T2 = -inertia[2] * alb[2]
-    if kirchhoff:
-        p0, p1, p2 = mass[0] * v[0], mass[1] * v[1], mass[2] * v[2]
-        L0, L1, L2 = inertia[0] * w[0], inertia[1] * w[1], inertia[2] * w[2]
-        F0 -= w[1] * p2 - w[2] * p1
-        F1 -= w[2] * p0 - w[0] * p2
-        F2 -= w[0] * p1 - w[1] * p0
-        T0 -= v[1] * p2 - v[2] * p1 + w[1] * L2 - w[2] * L1
-        T1 -= v[2] * p0 - v[0] * p2 + w[2] * L0 - w[0] * L2
-        T2 -= v[0] * p1 - v[1] * p0 + w[0] * L1 - w[1] * L0
-    for k in range(n):
-        j = nz[k]
-        f[j] += Bp[0, j] * F0 + Bp[1, j] * F1 + Bp[2, j] * F2 + Br[0, j] * T0 + Br[1, j] * T1 + Br[2, j] * T2
+            for c in range(6):
+                acc[b, c] += cdof_dot[j, c] * q
+    for k in range(ngeom):
+        b = bodies[k]
+        g = point_rows[k]
+        o = body_rootid[b]
+        r0 = points[g, 0] - subtree_com[o, 0]
+        r1 = points[g, 1] - subtree_com[o, 1]
+        r2 = points[g, 2] - subtree_com[o, 2]
+        w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        e0, e1, e2 = acc[b, 0], acc[b, 1], acc[b, 2]
+        # world axes, rows of V: v_p = v_o + w x r, w, a_p = a_o + dw x r + w x v_p, dw
+        V[0, 0] = cvel[b, 3] + w1 * r2 - w2 * r1
+        V[0, 1] = cvel[b, 4] + w2 * r0 - w0 * r2
+        V[0, 2] = cvel[b, 5] + w0 * r1 - w1 * r0
+        V[2, 0] = acc[b, 3] + e1 * r2 - e2 * r1 + w1 * V[0, 2] - w2 * V[0, 1]
+        V[2, 1] = acc[b, 4] + e2 * r0 - e0 * r2 + w2 * V[0, 0] - w0 * V[0, 2]
+        V[2, 2] = acc[b, 5] + e0 * r1 - e1 * r0 + w0 * V[0, 1] - w1 * V[0, 0]
+        for c in range(3):
+            V[1, c] = cvel[b, c]
+            V[3, c] = acc[b, c]
+        R = xmat[b]  # R[r, c] = R[3 r + c]
+        # body axes (R^T), rows 4-7: v, w (m/s, rad/s), ab = R^T dJ_p qvel (m/s^2), alb = R^T dJ_r qvel (rad/s^2)
+        for c in range(3):
+            for row in range(4):
+                V[4 + row, c] = R[c] * V[row, 0] + R[3 + c] * V[row, 1] + R[6 + c] * V[row, 2]
+        v0, v1, v2 = V[4, 0], V[4, 1], V[4, 2]
+        wb0, wb1, wb2 = V[5, 0], V[5, 1], V[5, 2]
+        ab0, ab1, ab2 = V[6, 0], V[6, 1], V[6, 2]
+        al0, al1, al2 = V[7, 0], V[7, 1], V[7, 2]
+        ma0, ma1, ma2 = mass[k, 0], mass[k, 1], mass[k, 2]
+        ia0, ia1, ia2 = inertia[k, 0], inertia[k, 1], inertia[k, 2]
+        # explicit part of -M_A dv/dt with dv/dt = R^T(J_p qacc + dJ_p qvel) - w x v, and of -I_A dw/dt
+        F0 = -ma0 * (ab0 - (wb1 * v2 - wb2 * v1))
+        F1 = -ma1 * (ab1 - (wb2 * v0 - wb0 * v2))
+        F2 = -ma2 * (ab2 - (wb0 * v1 - wb1 * v0))
+        T0 = -ia0 * al0
+        T1 = -ia1 * al1
+        T2 = -ia2 * al2
+        if kirchhoff[k] != 0:
+            p0, p1, p2 = ma0 * v0, ma1 * v1, ma2 * v2
+            L0, L1, L2 = ia0 * wb0, ia1 * wb1, ia2 * wb2
+            F0 -= wb1 * p2 - wb2 * p1
+            F1 -= wb2 * p0 - wb0 * p2
+            F2 -= wb0 * p1 - wb1 * p0
+            T0 -= v1 * p2 - v2 * p1 + wb1 * L2 - wb2 * L1
+            T1 -= v2 * p0 - v0 * p2 + wb2 * L0 - wb0 * L2
+            T2 -= v0 * p1 - v1 * p0 + wb0 * L1 - wb1 * L0
+        # to world axes (R), at p
+        add_wrench_core(W, b, points[g], R[0] * F0 + R[1] * F1 + R[2] * F2, R[3] * F0 + R[4] * F1 + R[5] * F2,
+                        R[6] * F0 + R[7] * F1 + R[8] * F2, R[0] * T0 + R[1] * T1 + R[2] * T2,
+                        R[3] * T0 + R[4] * T1 + R[5] * T2, R[6] * T0 + R[7] * T1 + R[8] * T2, subtree_com, body_rootid)
+        # S_k about o: [[I_w - [r]x M_w [r]x, [r]x M_w], [-M_w [r]x, M_w]], M_w = R M_A R^T, I_w = R I_A R^T
+        X[0, 0], X[0, 1], X[0, 2] = 0.0, -r2, r1  # [r]x
+        X[1, 0], X[1, 1], X[1, 2] = r2, 0.0, -r0
+        X[2, 0], X[2, 1], X[2, 2] = -r1, r0, 0.0
+        for i in range(3):
+            for j in range(3):
+                Mw[i, j] = R[3 * i] * ma0 * R[3 * j] + R[3 * i + 1] * ma1 * R[3 * j + 1] + R[3 * i + 2] * ma2 * R[3 * j + 2]
+                Iw[i, j] = R[3 * i] * ia0 * R[3 * j] + R[3 * i + 1] * ia1 * R[3 * j + 1] + R[3 * i + 2] * ia2 * R[3 * j + 2]
+        for i in range(3):
+            for j in range(3):
+                Q[i, j] = X[i, 0] * Mw[0, j] + X[i, 1] * Mw[1, j] + X[i, 2] * Mw[2, j]
+        for i in range(3):
+            for j in range(3):
+                C[b, i, j] += Iw[i, j] - (Q[i, 0] * X[0, j] + Q[i, 1] * X[1, j] + Q[i, 2] * X[2, j])
+                C[b, i, 3 + j] += Q[i, j]
+                C[b, 3 + i, j] += Q[j, i]
+                C[b, 3 + i, 3 + j] += Mw[i, j]
+    # sum over subtrees (children after parents: backwards), then CRBA's M[i, j] over i's ancestor dofs
+    for b in range(nbody - 1, 0, -1):
+        pb = body_parentid[b]
+        for c in range(6):
+            for e in range(6):
+                C[pb, c, e] += C[b, c, e]
+    for i in range(nv):
+        b = dof_bodyid[i]
+        for c in range(6):
+            s = 0.0
+            for e in range(6):
+                s += C[b, c, e] * cdof[i, e]
+            Ci[c] = s
+        j = i
+        while j >= 0:
+            A[i, j] += (cdof[j, 0] * Ci[0] + cdof[j, 1] * Ci[1] + cdof[j, 2] * Ci[2] + cdof[j, 3] * Ci[3]
+                        + cdof[j, 4] * Ci[4] + cdof[j, 5] * Ci[5])
+            j = dof_parentid[j]
+
+
+def add_wrench_core(W, body, point, f0, f1, f2, t0, t1, t2, subtree_com, body_rootid):
+    """Add a force (f0, f1, f2) (N) applied at ``point`` (m) and a torque (t0, t1, t2) (N m), world axes, on
+    ``body`` to W[body]: the spatial force [t + r x f; f] about the body's tree's centre of mass o, r = point - o
+    (MuJoCo's com-based frame). :func:`wrench_to_qfrc_core` then gives what mj_applyFT would, J_p^T f + J_r^T t."""
+    o = body_rootid[body]
+    r0 = point[0] - subtree_com[o, 0]
+    r1 = point[1] - subtree_com[o, 1]
+    r2 = point[2] - subtree_com[o, 2]
+    W[body, 0] += t0 + r1 * f2 - r2 * f1
+    W[body, 1] += t1 + r2 * f0 - r0 * f2
+    W[body, 2] += t2 + r0 * f1 - r1 * f0
+    W[body, 3] += f0
+    W[body, 4] += f1
+    W[body, 5] += f2
+
+
+def wrench_to_qfrc_core(W, cdof, body_parentid, dof_bodyid, qfrc):
+    """Add the generalised force of the bodies' spatial forces W (nbody, 6) to qfrc (nv,): W is summed over
+    subtrees in place (children after parents, so backwards), then qfrc[i] += cdof_i . W[body of dof i]
+    (Featherstone 2008, §5.3: a joint carries the force of everything outboard of it)."""
+    for b in range(W.shape[0] - 1, 0, -1):
+        pb = body_parentid[b]
+        for c in range(6):
+            W[pb, c] += W[b, c]
+    for i in range(qfrc.shape[0]):
+        b = dof_bodyid[i]
+        qfrc[i] += (cdof[i, 0] * W[b, 0] + cdof[i, 1] * W[b, 1] + cdof[i, 2] * W[b, 2] + cdof[i, 3] * W[b, 3]
+                    + cdof[i, 4] * W[b, 4] + cdof[i, 5] * W[b, 5])
 
 
 MINVAL = 1e-15  # MuJoCo's mjMINVAL (kg): bodies lighter than this get no fluid forces
@@ -346,7 +439,7 @@ _lib = None
 
 
 def mujoco_library():
-    """ctypes handle of the libmujoco the bindings loaded (mj_applyFT, mj_objectVelocity)."""
+    """ctypes handle of the libmujoco the bindings loaded (mj_objectVelocity, mj_jacSite, mj_solveM, mj_factorM)."""
     global _lib
     if _lib is None:
         import mujoco
@@ -356,18 +449,12 @@ def mujoco_library():
         if not cands:
             raise RuntimeError(f"libmujoco not found beside {mujoco.__file__}; reinstall mujoco==4.0.1")
         lib = ctypes.CDLL(str(cands[0]))
-        lib.mj_applyFT.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_int, _DOUBLE_P]
-        lib.mj_applyFT.restype = None
         lib.mj_objectVelocity.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, _DOUBLE_P, ctypes.c_int]
         lib.mj_objectVelocity.restype = None
         lib.mj_jacSite.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
         lib.mj_jacSite.restype = None
         lib.mj_solveM.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
         lib.mj_solveM.restype = None
-        for name in ("mj_jac", "mj_jacDot"):
-            fn = getattr(lib, name)
-            fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
-            fn.restype = None
         lib.mj_factorM.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.mj_factorM.restype = None
         _lib = lib
@@ -377,7 +464,7 @@ def mujoco_library():
 # mjData fields the callback reads or writes, with their row width.
 DATA_FIELDS = (
     ("qfrc_passive", 1), ("site_xpos", 3), ("site_xmat", 9), ("geom_xpos", 3), ("xmat", 9), ("qvel", 1), ("M", 1),
-    ("geom_xmat", 9),
+    ("geom_xmat", 9), ("cdof", 6), ("cdof_dot", 6), ("cvel", 6), ("subtree_com", 3),
 )
 
 

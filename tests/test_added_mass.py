@@ -89,20 +89,70 @@ class _PythonAddedMass:
     """The callback's added-mass step (hydro.added_mass_core + add_lower_csr + mj_factorM) on one body."""
 
     def __init__(self, m, mass, inertia, kirchhoff=True):
-        self.mass, self.inertia, self.kirchhoff = np.asarray(mass, float), np.asarray(inertia, float), kirchhoff
-        self.jac = np.zeros((4, 3, m.nv))
+        self.mass, self.inertia = np.atleast_2d(np.asarray(mass, float)), np.atleast_2d(np.asarray(inertia, float))
+        self.kirchhoff = np.array([int(kirchhoff)])
+        self.tree = [np.array(a, dtype=np.int64) for a in (m.body_parentid, m.body_rootid, m.body_dofadr,
+                                                            m.body_dofnum, m.dof_bodyid, m.dof_parentid)]
+        self.scratch = np.zeros(hydro.added_mass_scratch_size(m.nbody))
         self.rowadr, self.rownnz, self.colind = m.M_rowadr.copy(), m.M_rownnz.copy(), m.M_colind.copy()
         assert not m.dof_simplenum.any()  # the sparsity of M must hold M + M_A's off-diagonal terms
 
     def __call__(self, m, d):
-        point = d.xpos[1].copy()
-        mujoco.mj_jac(m, d, self.jac[0], self.jac[1], point, 1)
-        mujoco.mj_jacDot(m, d, self.jac[2], self.jac[3], point, 1)
-        A, f = np.zeros((m.nv, m.nv)), np.zeros(m.nv)
-        hydro.added_mass_core(*self.jac, d.xmat[1], self.mass, self.inertia, d.qvel, self.kirchhoff, A, f)
+        A, W = np.zeros((m.nv, m.nv)), np.zeros((m.nbody, 6))
+        one = np.array([1])  # body 1, at its origin (the point row of d.xpos)
+        hydro.added_mass_core(d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.xmat, d.xpos, d.qvel, *self.tree, one, one,
+                              self.mass, self.inertia, self.kirchhoff, 1, self.scratch, W, A)
         hydro.add_lower_csr(d.M, A, self.rowadr, self.rownnz, self.colind)
         mujoco.mj_factorM(m, d)
-        d.qfrc_passive[:] += f
+        hydro.wrench_to_qfrc_core(W, d.cdof, self.tree[0], self.tree[4], d.qfrc_passive)
+
+
+def _jacobian_added_mass(m, d, h):
+    """Reference for added_mass_core: the same Kirchhoff reaction per geom from mj_jac / mj_jacDot at its centre,
+    A = sum J_p^T R M_A R^T J_p + J_r^T R I_A R^T J_r and f = sum J^T (F, T), in plain NumPy."""
+    A, f = np.zeros((m.nv, m.nv)), np.zeros(m.nv)
+    for k, (g, b) in enumerate(zip(h.geoms, h.bodies)):
+        jp, jr, jpd, jrd = (np.zeros((3, m.nv)) for _ in range(4))
+        point = d.geom_xpos[g].copy()
+        mujoco.mj_jac(m, d, jp, jr, point, b)
+        mujoco.mj_jacDot(m, d, jpd, jrd, point, b)
+        R = d.xmat[b].reshape(3, 3)
+        Ma, Ia = np.diag(h.am_mass[k]), np.diag(h.am_inertia[k])
+        Bp, Br = R.T @ jp, R.T @ jr
+        A += Bp.T @ Ma @ Bp + Br.T @ Ia @ Br
+        v, w, ab, alb = Bp @ d.qvel, Br @ d.qvel, R.T @ jpd @ d.qvel, R.T @ jrd @ d.qvel
+        F = -Ma @ (ab - np.cross(w, v))
+        T = -Ia @ alb
+        if h.am_kirchhoff[k]:
+            F -= np.cross(w, Ma @ v)
+            T -= np.cross(v, Ma @ v) + np.cross(w, Ia @ w)
+        f += Bp.T @ F + Br.T @ T
+    return np.tril(A), f
+
+
+def test_tree_added_mass_equals_the_jacobian_form():
+    """added_mass_core's composite-inertia sums on MuJoCo's tree give the per-geom Jacobian form's A and f to
+    round-off, on the fish bent, tilted and moving in every dof (the fin's velocity products on, the hull's off)."""
+    m = model.load()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    rng = np.random.default_rng(5)
+    d.qpos[3:7] = [0.9, 0.2, -0.3, 0.25]
+    d.qpos[7:] += rng.uniform(-0.5, 0.5, m.nq - 7)
+    mujoco.mj_normalizeQuat(m, d.qpos)
+    d.qvel[:] = rng.normal(0, 0.7, m.nv)
+    mujoco.mj_forward(m, d)
+    h = hydro.Hydro(m)
+    assert set(h.am_kirchhoff) == {0, 1}
+    A_ref, f_ref = _jacobian_added_mass(m, d, h)
+    A, W, f = np.zeros((m.nv, m.nv)), np.zeros((m.nbody, 6)), np.zeros(m.nv)
+    hydro.added_mass_core(d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.xmat, d.geom_xpos, d.qvel, *h.tree, h.geoms,
+                          h.bodies, h.am_mass, h.am_inertia, h.am_kirchhoff, len(h.geoms), np.zeros(hydro.added_mass_scratch_size(m.nbody)),
+                          W, A)
+    hydro.wrench_to_qfrc_core(W, d.cdof, h.tree[0], h.tree[4], f)
+    np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-12 * np.abs(A_ref).max())
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * np.abs(f_ref).max())
+    assert np.abs(f_ref).max() > 1e-3 and not np.triu(A, 1).any()
 
 
 def _push(m, cb, wrench_body, duration=0.05):

@@ -344,3 +344,24 @@ def test_installed_puts_back_the_water_it_found():
     with hydro.installed(m, p, native=False) as h:
         got = _core_qfrc(m, d, h.fluid_geoms, h.fluid_rho, h.fluid_beta, h.wind)
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+
+
+def test_body_wrenches_map_to_qfrc_as_mj_applyFT():
+    """add_wrench_core + wrench_to_qfrc_core (the callback's one pass over the tree) give mj_applyFT's generalised
+    force for forces and torques at arbitrary points on every body, the fish bent and tilted."""
+    m = model.load()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    rng = np.random.default_rng(3)
+    d.qpos[3:7] = [0.8, -0.3, 0.4, 0.2]
+    d.qpos[7:] += rng.uniform(-0.6, 0.6, m.nq - 7)
+    mujoco.mj_normalizeQuat(m, d.qpos)
+    mujoco.mj_forward(m, d)
+    W, ours, ref = np.zeros((m.nbody, 6)), np.zeros(m.nv), np.zeros(m.nv)
+    for b in list(range(1, m.nbody)) * 2:
+        point, force, torque = d.xpos[b] + rng.normal(0, 0.05, 3), rng.normal(0, 1, 3), rng.normal(0, 0.01, 3)
+        hydro.add_wrench_core(W, b, point, *force, *torque, d.subtree_com, m.body_rootid)
+        mujoco.mj_applyFT(m, d, force, torque, point, b, ref)
+    hydro.wrench_to_qfrc_core(W, d.cdof, m.body_parentid, m.dof_bodyid, ours)
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    assert np.abs(ref).max() > 0.1

@@ -17,7 +17,8 @@ JSON keys (``--json``): machine {cpu, cores}, integrator, timestep_s, hull_force
 hull's fluid forces with the callback installed; bare MuJoCo always uses its own fluid step),
 step_rate {bare, python, native} (steps/s), ratio {python, native} (to bare),
 native_compile_s, realtime {mode, sim_s, wall_s, setup_s, factor, factors, factor_with_setup,
-bare_factor, x_bare, physics_factor, overhead}, batch {nfish, threads, steps_per_s_1, steps_per_s_n,
+bare_factor, x_bare, x_bare_median (median of each run's ratio to the bare run next to it), physics_factor,
+overhead}, batch {nfish, threads, steps_per_s_1, steps_per_s_n,
 speedup}, env {task, sim_s, n_sub, env_steps_per_s, physics_steps_per_s {loop, block}, ratio {loop,
 block}}, render {ms_per_frame} or {skipped: reason}.
 """
@@ -171,7 +172,8 @@ def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
             physics_rates.append(physics())
     out = {"mode": "closed-loop P2 (experiments.run_track)", "sim_s": duration, "wall_s": wall, "setup_s": setup,
            "factor": max(factors), "factors": factors, "factor_with_setup": duration / (wall + setup),
-           "bare_factor": max(bare), "x_bare": max(factors) / max(bare)}
+           "bare_factor": max(bare), "x_bare": max(factors) / max(bare),
+           "x_bare_median": float(np.median([f / b for f, b in zip(factors, bare)]))}
     if physics_rates:
         out["physics_factor"] = max(physics_rates)
         out["overhead"] = out["physics_factor"] / out["factor"] - 1.0
@@ -342,8 +344,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"real-time factor, {rt['mode']}: {rt['factor']:.1f}x, best of {len(rt['factors'])} "
           f"({rt['sim_s']:g} s in {rt['wall_s']:.2f} s; "
           f"{rt['factor_with_setup']:.1f}x with the {rt['setup_s']:.2f} s set-up)")
-    print(f"  = {rt['x_bare']:.2f}x bare MuJoCo ({rt['bare_factor']:.1f}x real time: the default fish, no callback, "
-          f"alternated with the runs)")
+    print(f"  = {rt['x_bare']:.2f}x bare MuJoCo, best of each ({rt['bare_factor']:.1f}x real time: the default fish, "
+          f"no callback, alternated with the runs); median of the runs' own ratios {rt['x_bare_median']:.2f}x")
     if "physics_factor" in rt:
         print(f"  physics alone at P2's speed: {rt['physics_factor']:.1f}x real time "
               f"(the closed loop's control: {100 * rt['overhead']:+.0f} % on top)")

@@ -1,9 +1,9 @@
 """What the numba kernels share: intrinsics, process symbols, mjData offsets and cache stamps.
 
 * Intrinsics: ``load_i64`` / ``as_voidptr`` / ``ptr_as_int`` (raw memory and pointers) and
-  ``call_*``, which call a libmujoco function through its address (``mj_applyFT``,
-  ``mj_objectVelocity``, ``mj_jacSite`` / ``mj_solveM``, ``mj_jac`` / ``mj_jacDot``, and any
-  ``void f(m, d)`` such as a callback, ``mj_step`` or ``mj_factorM``). The addresses are
+  ``call_*``, which call a libmujoco function through its address (``mj_objectVelocity``,
+  ``mj_jacSite`` / ``mj_solveM``, and any ``void f(m, d)`` such as a callback, ``mj_step`` or
+  ``mj_factorM``). The addresses are
   arguments, so the machine code holds no process-specific number and numba can cache it.
 * Process symbols: :func:`publish` names a NumPy buffer as a symbol of the process and
   :func:`symbol_address` returns an intrinsic giving its address, again without a constant in
@@ -32,8 +32,8 @@ from ..hydro_core import data_field_offsets, mujoco_library
 
 __all__ = [
     "numba", "available", "require", "drop_stale_cache", "data_field_offsets", "mujoco_library", "publish",
-    "symbol_address", "jit_same_source", "load_i64", "as_voidptr", "ptr_as_int", "call_applyft", "call_objvel",
-    "call_jacsite", "call_solvem", "call_ptr5_int", "call_passive",
+    "symbol_address", "jit_same_source", "load_i64", "as_voidptr", "ptr_as_int", "call_objvel",
+    "call_jacsite", "call_solvem", "call_passive",
 ]
 
 try:  # numba is optional (pip install 'robofish-mj[fast]')
@@ -129,20 +129,6 @@ if numba is not None:
         return sig, codegen
 
     @intrinsic
-    def call_applyft(typingctx, fn, m, d, force, torque, point, body, qfrc):
-        """mj_applyFT(m, d, force, torque, point, body, qfrc_target) through its address fn."""
-        sig = nbt.void(*([nbt.int64] * 8))
-
-        def codegen(context, builder, signature, args):
-            fnty = ir.FunctionType(ir.VoidType(), [_VP, _VP, _VP, _VP, _VP, _I32, _VP])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            ptrs = [builder.inttoptr(x, _VP) for x in args[1:6]]
-            builder.call(f, ptrs + [builder.trunc(args[6], _I32), builder.inttoptr(args[7], _VP)])
-            return context.get_dummy_value()
-
-        return sig, codegen
-
-    @intrinsic
     def call_objvel(typingctx, fn, m, d, objtype, objid, res, local):
         """mj_objectVelocity(m, d, objtype, objid, res, flg_local) through its address fn."""
         sig = nbt.void(*([nbt.int64] * 7))
@@ -173,21 +159,6 @@ if numba is not None:
         return sig, codegen
 
     call_jacsite = call_solvem = call_ptr4_int
-
-    @intrinsic
-    def call_ptr5_int(typingctx, fn, a, b, c, e, g, n):
-        """A void f(void*, void*, void*, void*, void*, int) through its address fn: mj_jac and
-        mj_jacDot (m, d, jacp, jacr, point, body)."""
-        sig = nbt.void(*([nbt.int64] * 7))
-
-        def codegen(context, builder, signature, args):
-            fnty = ir.FunctionType(ir.VoidType(), [_VP, _VP, _VP, _VP, _VP, _I32])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            ptrs = [builder.inttoptr(x, _VP) for x in args[1:6]]
-            builder.call(f, ptrs + [builder.trunc(args[6], _I32)])
-            return context.get_dummy_value()
-
-        return sig, codegen
 
     @intrinsic
     def call_passive(typingctx, fn, m, d):

@@ -4,9 +4,9 @@ Same forces as :meth:`robofish_mj.hydro.Hydro.apply` (added mass, the hull's ell
 fluid forces, buoyancy -rho V g at each buoyant geom's centre, fin lift at the fin centre,
 Lighthill's reactive force at the trailing edge), computed by the *same* Python source: the
 scalar cores of ``hydro_core`` (``fin_forces_core``, ``fin_normal_force_core``,
-``lighthill_coefficients``, ``added_mass_core``, ``ellipsoid_fluid_core``) are compiled here with ``numba.njit``. The Python
-path stays the reference; ``tests/test_native.py`` checks the two agree to
-round-off (ARCHITECTURE rule 12).
+``lighthill_coefficients``, ``added_mass_core``, ``ellipsoid_fluid_core``, ``add_wrench_core``,
+``wrench_to_qfrc_core``) are compiled here with ``numba.njit``. The Python path stays the reference;
+``tests/test_native.py`` checks the two agree to round-off (ARCHITECTURE rule 12).
 
 Layout (all compiled code is model-independent, so one compile serves every
 model in the process):
@@ -14,9 +14,10 @@ model in the process):
 * ``apply_kernel(m, d, prm, out, fns)`` -- ``njit(cache=True)``:
   reads mjData's arrays through raw pointers at the byte offsets of
   :func:`robofish_mj.hydro_core.data_field_offsets`, calls libmujoco's
-  ``mj_applyFT`` / ``mj_objectVelocity`` / ``mj_jacSite`` / ``mj_solveM``
-  (the effective mass of the stability limiter) through their addresses (passed in, so
-  the machine code holds no process-specific constant and can be cached on disk).
+  ``mj_objectVelocity`` / ``mj_jacSite`` / ``mj_solveM`` (the effective mass of the stability
+  limiter) / ``mj_factorM`` through their addresses (passed in, so the machine code holds no
+  process-specific constant and can be cached on disk). Every force goes into one spatial force
+  per body, mapped to ``qfrc_passive`` in one pass over the tree at the end.
 * a ``cfunc(void(void*, void*))`` (:func:`callback`, cached on disk too) that looks the
   model address up in a small fixed table (:data:`CAPACITY` rows of
   ``[m_ptr, prm address, last address]``), runs the kernel for
@@ -48,11 +49,9 @@ if numba is not None:
 
     from ._ffi import (
         as_voidptr,
-        call_applyft,
         call_jacsite,
         call_objvel,
         call_passive,
-        call_ptr5_int,
         call_solvem,
         jit_same_source,
         load_i64,
@@ -68,21 +67,26 @@ CAPACITY = 256  # models registered at once (natively) in one process
 MAX_BUOY = 16  # buoyant geoms
 MAX_FLUID = 32  # geoms of the hull's ellipsoid fluid model (fluid.hull_forces = "callback")
 MAX_NV = 64  # degrees of freedom
+MAX_BODY = 64  # bodies, the world included
 MAX_NC = MAX_NV * (MAX_NV + 1) // 2  # nonzeros of the lower-triangular mass matrix
 _I, _F = np.int64, np.float64
 # One model's constants, as the kernel reads them.
 MODEL = np.dtype([
     # mjData byte offsets (data_field_offsets)
     ("qfrc_passive", _I), ("site_xpos", _I), ("site_xmat", _I), ("geom_xpos", _I), ("xmat", _I), ("qvel", _I),
-    ("M", _I), ("geom_xmat", _I),
+    ("M", _I), ("geom_xmat", _I), ("cdof", _I), ("cdof_dot", _I), ("cvel", _I), ("subtree_com", _I),
     # ids: the fin-centre and trailing-edge sites, the head and fin bodies; the sites' object type (mjOBJ_SITE)
     ("fin_centre", _I), ("fin_te", _I), ("head", _I), ("fin_body", _I), ("objtype", _I),
     ("fixed", _I),  # 1 = the fish is held (inflow instead of its own velocity)
     ("nbuoy", _I), ("nv", _I),
     ("added_mass", _I),  # 1 = added mass on
     ("nc", _I),  # nonzeros of mjData.M
+    ("nbody", _I), ("ngeom", _I),
     ("geoms", _I, MAX_BUOY), ("bodies", _I, MAX_BUOY),  # buoyant geoms and their bodies
     ("kirchhoff", _I, MAX_BUOY),  # per buoyant geom: 1 = the velocity-product added-mass terms
+    # the kinematic tree (mjModel.body_parentid, body_rootid, body_dofadr, body_dofnum, dof_bodyid, dof_parentid)
+    ("body_parentid", _I, MAX_BODY), ("body_rootid", _I, MAX_BODY), ("body_dofadr", _I, MAX_BODY),
+    ("body_dofnum", _I, MAX_BODY), ("dof_bodyid", _I, MAX_NV), ("dof_parentid", _I, MAX_NV),
     # the mass matrix's CSR structure (mjModel.M_rowadr, M_rownnz, M_colind)
     ("m_rowadr", _I, MAX_NV), ("m_rownnz", _I, MAX_NV), ("m_colind", _I, MAX_NC),
     # the fin (hydro.Hydro.fin_args): inflow speed (m/s), rho (kg/m^3), span, half chord (m), lift and reactive scales
@@ -100,9 +104,9 @@ MODEL = np.dtype([
 
 _compiled: dict = {}
 # The native registry mirror: rows [m_ptr, MODEL record addr, last addr]; header
-# [count, fallback callback address (0 = none), then the addresses of mj_applyFT, mj_objectVelocity,
-# mj_jacSite, mj_solveM, mj_jac, mj_jacDot, mj_factorM].
-_LIB_FUNCTIONS = ("mj_applyFT", "mj_objectVelocity", "mj_jacSite", "mj_solveM", "mj_jac", "mj_jacDot", "mj_factorM")
+# [count, fallback callback address (0 = none), then the addresses of mj_objectVelocity, mj_jacSite,
+# mj_solveM, mj_factorM].
+_LIB_FUNCTIONS = ("mj_objectVelocity", "mj_jacSite", "mj_solveM", "mj_factorM")
 _TABLE = np.zeros((CAPACITY, 3), dtype=np.int64)
 _HEAD = np.zeros(2 + len(_LIB_FUNCTIONS), dtype=np.int64)
 
@@ -120,146 +124,135 @@ if numba is not None:
         hydro_core.fin_forces_core, fin_normal_force_core=fin_normal_force_core, lighthill_coefficients=lighthill_coefficients
     )
 
-    added_mass_core = numba.njit(cache=True)(hydro_core.added_mass_core)
+    add_wrench_core = numba.njit(cache=True)(hydro_core.add_wrench_core)
+    wrench_to_qfrc_core = numba.njit(cache=True)(hydro_core.wrench_to_qfrc_core)
+    added_mass_core = jit_same_source(hydro_core.added_mass_core, add_wrench_core=add_wrench_core)
     ellipsoid_fluid_core = numba.njit(cache=True)(hydro_core.ellipsoid_fluid_core)
     add_lower_csr = numba.njit(cache=True)(hydro_core.add_lower_csr)
+    added_mass_scratch_size = numba.njit(cache=True)(hydro_core.added_mass_scratch_size)
 
     @numba.njit(cache=True)
-    def added_mass_kernel(m, d, prm, fns):
-        """Added mass into mjData.M (refactorised) and its explicit terms into qfrc_passive: as
-        hydro.Hydro.add_added_mass. ``prm``: the model's (1,) MODEL record."""
+    def added_mass_kernel(m, d, prm, fns, W):
+        """Added mass into mjData.M (refactorised) and its explicit terms into the bodies' spatial forces W
+        (nbody, 6): as hydro.Hydro.add_added_mass. ``prm``: the model's (1,) MODEL record."""
         p = prm[0]
         nv = p.nv
-        nc = p.nc
-        nb = p.nbuoy
-        qfrc = numba.carray(as_voidptr(load_i64(d + p.qfrc_passive)), (nv,), np.float64)
+        nb = p.nbody
         qvel = numba.carray(as_voidptr(load_i64(d + p.qvel)), (nv,), np.float64)
-        M = numba.carray(as_voidptr(load_i64(d + p.M)), (nc,), np.float64)
-        geom_xpos = load_i64(d + p.geom_xpos)
-        xmat = load_i64(d + p.xmat)
-        jacs = np.zeros((4, 3, nv))
-        A = np.zeros((nv, nv))
-        f = np.zeros(nv)
-        point = np.zeros(3)
-        for k in range(nb):
-            g = p.geoms[k]
-            b = p.bodies[k]
-            gp = numba.carray(as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
-            point[0], point[1], point[2] = gp[0], gp[1], gp[2]
-            call_ptr5_int(fns[4], m, d, jacs[0].ctypes.data, jacs[1].ctypes.data, point.ctypes.data, b)
-            call_ptr5_int(fns[5], m, d, jacs[2].ctypes.data, jacs[3].ctypes.data, point.ctypes.data, b)
-            xm = numba.carray(as_voidptr(xmat + 72 * b), (9,), np.float64)
-            added_mass_core(jacs[0], jacs[1], jacs[2], jacs[3], xm, p.am_mass[k], p.am_inertia[k], qvel,
-                            p.kirchhoff[k] != 0, A, f)
-        add_lower_csr(M, A, p.m_rowadr[:nv], p.m_rownnz[:nv], p.m_colind[:nc])
-        call_passive(fns[6], m, d)  # mj_factorM(m, d): void(m, d), the same signature
-        for i in range(nv):
-            qfrc[i] += f[i]
+        M = numba.carray(as_voidptr(load_i64(d + p.M)), (p.nc,), np.float64)
+        cdof = numba.carray(as_voidptr(load_i64(d + p.cdof)), (nv, 6), np.float64)
+        cdof_dot = numba.carray(as_voidptr(load_i64(d + p.cdof_dot)), (nv, 6), np.float64)
+        cvel = numba.carray(as_voidptr(load_i64(d + p.cvel)), (nb, 6), np.float64)
+        subtree_com = numba.carray(as_voidptr(load_i64(d + p.subtree_com)), (nb, 3), np.float64)
+        xmat = numba.carray(as_voidptr(load_i64(d + p.xmat)), (nb, 9), np.float64)
+        geom_xpos = numba.carray(as_voidptr(load_i64(d + p.geom_xpos)), (p.ngeom, 3), np.float64)
+        ns = added_mass_scratch_size(nb)
+        work = np.zeros(ns + nv * nv)  # the core's scratch, then A
+        A = work[ns:].reshape(nv, nv)
+        added_mass_core(cdof, cdof_dot, cvel, subtree_com, xmat, geom_xpos, qvel, p.body_parentid[:nb],
+                        p.body_rootid[:nb], p.body_dofadr[:nb], p.body_dofnum[:nb], p.dof_bodyid[:nv],
+                        p.dof_parentid[:nv], p.geoms, p.bodies, p.am_mass, p.am_inertia, p.kirchhoff, p.nbuoy,
+                        work[:ns], W, A)
+        add_lower_csr(M, A, p.m_rowadr[:nv], p.m_rownnz[:nv], p.m_colind[:p.nc])
+        call_passive(fns[3], m, d)  # mj_factorM(m, d): void(m, d), the same signature
 
     @numba.njit(cache=True)
-    def hull_fluid_kernel(m, d, prm, fns, s):
-        """The hull's ellipsoid fluid forces into qfrc_passive: as the loop in hydro.Hydro.apply.
+    def hull_fluid_kernel(m, d, prm, fns, s, W, subtree_com):
+        """The hull's ellipsoid fluid forces into the bodies' spatial forces W: as the loop in hydro.Hydro.apply.
 
-        ``s``: scratch of at least 21 (apply_kernel's, whose entries 21: it leaves as they are): local
-        velocity 0:6, local torque and force 6:12, force 12:15, torque 15:18, point 18:21."""
+        ``s``: scratch of at least 12 (local velocity 0:6, local torque and force 6:12)."""
         p = prm[0]
-        qfrc = load_i64(d + p.qfrc_passive)
-        geom_xpos = load_i64(d + p.geom_xpos)
+        geom_xpos = numba.carray(as_voidptr(load_i64(d + p.geom_xpos)), (p.ngeom, 3), np.float64)
         geom_xmat = load_i64(d + p.geom_xmat)
         sp = s.ctypes.data
         wx, wy, wz = p.wind[0], p.wind[1], p.wind[2]
+        root = p.body_rootid[:p.nbody]
         for k in range(p.nfluid):
             g = p.fluid_geoms[k]
-            call_objvel(fns[1], m, d, p.geom_objtype, g, sp, 1)
+            call_objvel(fns[0], m, d, p.geom_objtype, g, sp, 1)
             R = numba.carray(as_voidptr(geom_xmat + 72 * g), (9,), np.float64)
             for c in range(3):  # minus the wind in geom axes, R^T wind
                 s[3 + c] -= R[c] * wx + R[3 + c] * wy + R[6 + c] * wz
             for i in range(6, 12):
                 s[i] = 0.0
             ellipsoid_fluid_core(s[0:6], p.fluid_semi[k], p.fluid_coef[k], p.fluid_rho, p.fluid_beta, s[6:12])
-            for r in range(3):
-                s[12 + r] = R[3 * r] * s[9] + R[3 * r + 1] * s[10] + R[3 * r + 2] * s[11]
-                s[15 + r] = R[3 * r] * s[6] + R[3 * r + 1] * s[7] + R[3 * r + 2] * s[8]
-            gp = numba.carray(as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
-            s[18], s[19], s[20] = gp[0], gp[1], gp[2]
-            call_applyft(fns[0], m, d, sp + 8 * 12, sp + 8 * 15, sp + 8 * 18, p.fluid_bodies[k], qfrc)
+            add_wrench_core(W, p.fluid_bodies[k], geom_xpos[g], R[0] * s[9] + R[1] * s[10] + R[2] * s[11],
+                            R[3] * s[9] + R[4] * s[10] + R[5] * s[11], R[6] * s[9] + R[7] * s[10] + R[8] * s[11],
+                            R[0] * s[6] + R[1] * s[7] + R[2] * s[8], R[3] * s[6] + R[4] * s[7] + R[5] * s[8],
+                            R[6] * s[6] + R[7] * s[7] + R[8] * s[8], subtree_com, root)
 
     @numba.njit(cache=True)
-    def effective_mass(m, d, site, nx, ny, nz, nv, f_jacsite, f_solvem):
-        """1 / (a^T M^-1 a), a = J_site^T n (kg): as hydro.Hydro.effective_mass."""
-        jac = np.zeros(3 * nv)
-        a = np.zeros(nv)
-        x = np.zeros(nv)
-        call_jacsite(f_jacsite, m, d, jac.ctypes.data, 0, site)
-        for j in range(nv):
-            a[j] = nx * jac[j] + ny * jac[nv + j] + nz * jac[2 * nv + j]
-        call_solvem(f_solvem, m, d, x.ctypes.data, a.ctypes.data, 1)
-        return 1.0 / max(np.dot(a, x), 1e-12)
-
+    def effective_masses(m, d, sites, nx, ny, nz, nv, f_jacsite, f_solvem, work, out):
+        """1 / (a^T M^-1 a), a = J_site^T n (kg), for the two ``sites`` into ``out``: as hydro.Hydro.effective_mass.
+        ``work``: scratch of at least 7 nv."""
+        jac = work[0:3 * nv]
+        a = work[3 * nv:5 * nv]
+        x = work[5 * nv:7 * nv]
+        for k in range(2):
+            call_jacsite(f_jacsite, m, d, jac.ctypes.data, 0, sites[k])
+            for j in range(nv):
+                a[k * nv + j] = nx * jac[j] + ny * jac[nv + j] + nz * jac[2 * nv + j]
+        call_solvem(f_solvem, m, d, x.ctypes.data, a.ctypes.data, 2)
+        for k in range(2):
+            dot = 0.0
+            for j in range(nv):
+                dot += a[k * nv + j] * x[k * nv + j]
+            out[k] = 1.0 / max(dot, 1e-12)
 
     @numba.njit(cache=True)
     def apply_kernel(m, d, prm, out, fns):
-        """Add buoyancy and fin forces to qfrc_passive of the mjData at address d.
+        """Add added mass, the hull's fluid forces, buoyancy and fin forces to the mjData at address d.
 
-        The same steps as hydro.Hydro.apply: added mass, buoyancy per geom, fin-centre and
-        trailing-edge velocities, fin_forces_core, one mj_applyFT at the fin centre
-        with the reactive force's moment about it. ``prm``: the model's (1,) MODEL record. Writes the
-        read-out into ``out`` (hydro_core.LAST_SIZE,).
+        The same steps as hydro.Hydro.apply: added mass, hull fluid forces, buoyancy per geom, fin-centre and
+        trailing-edge velocities, fin_forces_core, lift and reactive force at the fin centre with the reactive
+        force's moment about it; every force into one spatial force per body, mapped to qfrc_passive once at
+        the end. ``prm``: the model's (1,) MODEL record. Writes the read-out into ``out`` (hydro_core.LAST_SIZE,).
         """
         p = prm[0]
-        # scratch: force 0:3, torque 3:6, point 6:9, v_centre 9:15, v_te 15:21, zero 21:24 (and the hull
-        # kernel's 0:21 before these)
-        s = np.zeros(24)
+        nv = p.nv
+        nb = p.nbody
+        # scratch: the hull kernel's 0:12, v_centre 12:18, v_te 18:24, fin read-out 24:35, effective masses
+        # 35:37, their work 37:37 + 7 nv, then W (nbody, 6)
+        nw = 37 + 7 * nv
+        s = np.zeros(nw + 6 * nb)
+        W = s[nw:].reshape(nb, 6)
         sp = s.ctypes.data
+        subtree_com = numba.carray(as_voidptr(load_i64(d + p.subtree_com)), (nb, 3), np.float64)
+        root = p.body_rootid[:nb]
         if p.added_mass != 0:
-            added_mass_kernel(m, d, prm, fns)
+            added_mass_kernel(m, d, prm, fns, W)
         if p.nfluid > 0:
-            hull_fluid_kernel(m, d, prm, fns, s)
-        qfrc = load_i64(d + p.qfrc_passive)
-        site_xpos = load_i64(d + p.site_xpos)
+            hull_fluid_kernel(m, d, prm, fns, s, W, subtree_com)
+        site_xpos = numba.carray(as_voidptr(load_i64(d + p.site_xpos)), (max(p.fin_centre, p.fin_te) + 1, 3),
+                                 np.float64)
         site_xmat = load_i64(d + p.site_xmat)
-        geom_xpos = load_i64(d + p.geom_xpos)
+        geom_xpos = numba.carray(as_voidptr(load_i64(d + p.geom_xpos)), (p.ngeom, 3), np.float64)
         xmat = load_i64(d + p.xmat)
         for k in range(p.nbuoy):
-            g = p.geoms[k]
-            b = p.bodies[k]
-            gp = numba.carray(as_voidptr(geom_xpos + 24 * g), (3,), np.float64)
-            s[0] = 0.0
-            s[1] = 0.0
-            s[2] = p.buoyancy[k]
-            s[6] = gp[0]
-            s[7] = gp[1]
-            s[8] = gp[2]
-            call_applyft(fns[0], m, d, sp, sp + 8 * 21, sp + 8 * 6, b, qfrc)
+            add_wrench_core(W, p.bodies[k], geom_xpos[p.geoms[k]], 0.0, 0.0, p.buoyancy[k], 0.0, 0.0, 0.0,
+                            subtree_com, root)
         fc = p.fin_centre
         te = p.fin_te
-        call_objvel(fns[1], m, d, p.objtype, fc, sp + 8 * 9, 0)
-        call_objvel(fns[1], m, d, p.objtype, te, sp + 8 * 15, 0)
+        call_objvel(fns[0], m, d, p.objtype, fc, sp + 8 * 12, 0)
+        call_objvel(fns[0], m, d, p.objtype, te, sp + 8 * 18, 0)
         fin_xmat = numba.carray(as_voidptr(site_xmat + 72 * fc), (9,), np.float64)
         head_xmat = numba.carray(as_voidptr(xmat + 72 * p.head), (9,), np.float64)
-        nx, ny, nz = fin_xmat[1], fin_xmat[4], fin_xmat[7]
-        nv = p.nv
-        m_c = effective_mass(m, d, fc, nx, ny, nz, nv, fns[2], fns[3])
-        m_te = effective_mass(m, d, te, nx, ny, nz, nv, fns[2], fns[3])
-        r = np.zeros(11)
+        sites = np.empty(2, dtype=np.int64)
+        sites[0], sites[1] = fc, te
+        effective_masses(m, d, sites, fin_xmat[1], fin_xmat[4], fin_xmat[7], nv, fns[1], fns[2], s[37:nw], s[35:37])
+        r = s[24:35]
         fin_forces_core(
-            fin_xmat, head_xmat, s[12:15], s[18:21], r, p.fixed != 0,
-            p.inflow, p.rho, p.span, p.half_chord, p.lift_scale, p.reactive_scale, p.dt, m_c, m_te,
+            fin_xmat, head_xmat, s[15:18], s[21:24], r, p.fixed != 0,
+            p.inflow, p.rho, p.span, p.half_chord, p.lift_scale, p.reactive_scale, p.dt, s[35], s[36],
         )
-        pc = numba.carray(as_voidptr(site_xpos + 24 * fc), (3,), np.float64)
-        pt = numba.carray(as_voidptr(site_xpos + 24 * te), (3,), np.float64)
-        # one call: lift + reactive at the fin centre, plus the reactive force's moment (arm x F)
-        ax, ay, az = pt[0] - pc[0], pt[1] - pc[1], pt[2] - pc[2]
-        s[0] = r[0] + r[3]
-        s[1] = r[1] + r[4]
-        s[2] = r[2] + r[5]
-        s[3] = ay * r[5] - az * r[4]
-        s[4] = az * r[3] - ax * r[5]
-        s[5] = ax * r[4] - ay * r[3]
-        s[6] = pc[0]
-        s[7] = pc[1]
-        s[8] = pc[2]
-        call_applyft(fns[0], m, d, sp, sp + 8 * 3, sp + 8 * 6, p.fin_body, qfrc)
+        pc = site_xpos[fc]
+        # lift + reactive at the fin centre, plus the reactive force's moment (arm x F)
+        ax, ay, az = site_xpos[te, 0] - pc[0], site_xpos[te, 1] - pc[1], site_xpos[te, 2] - pc[2]
+        add_wrench_core(W, p.fin_body, pc, r[0] + r[3], r[1] + r[4], r[2] + r[5], ay * r[5] - az * r[4],
+                        az * r[3] - ax * r[5], ax * r[4] - ay * r[3], subtree_com, root)
+        cdof = numba.carray(as_voidptr(load_i64(d + p.cdof)), (nv, 6), np.float64)
+        qfrc = numba.carray(as_voidptr(load_i64(d + p.qfrc_passive)), (nv,), np.float64)
+        wrench_to_qfrc_core(W, cdof, p.body_parentid[:nb], p.dof_bodyid[:nv], qfrc)
         for i in range(11):
             out[i] = r[i]
         out[11] += 1.0
@@ -290,9 +283,9 @@ if numba is not None:
     _HERE = Path(__file__).resolve().parent
     drop_stale_cache("robofish_native.stamp",
                      [_HERE.parent / "hydro_core.py", _HERE / "_ffi.py", _HERE / "hydro_kernel.py"],
-                     [fin_normal_force_core, lighthill_coefficients, fin_forces_core, added_mass_core, add_lower_csr,
-                      ellipsoid_fluid_core, added_mass_kernel, hull_fluid_kernel, effective_mass, apply_kernel,
-                      dispatch, _passive])
+                     [fin_normal_force_core, lighthill_coefficients, fin_forces_core, add_wrench_core,
+                      wrench_to_qfrc_core, added_mass_core, added_mass_scratch_size, add_lower_csr, ellipsoid_fluid_core,
+                      added_mass_kernel, hull_fluid_kernel, effective_masses, apply_kernel, dispatch, _passive])
 
 
 def _build():
@@ -329,16 +322,23 @@ def kernel_args(h) -> np.ndarray:
         raise ValueError(f"native callback supports at most {MAX_BUOY} buoyant geoms, model has {nb}")
     if h.nv > MAX_NV:
         raise ValueError(f"native callback supports at most {MAX_NV} degrees of freedom, model has {h.nv}")
+    if h.nbody > MAX_BODY:
+        raise ValueError(f"native callback supports at most {MAX_BODY} bodies, model has {h.nbody}")
     fixed, inflow_speed, rho, span, half_chord, lift_scale, reactive_scale = h.fin_args
     prm = np.zeros(1, dtype=MODEL)
     p = prm[0]  # a view: writes go into prm
-    for name in ("qfrc_passive", "site_xpos", "site_xmat", "geom_xpos", "xmat", "qvel", "M", "geom_xmat"):
+    for name in ("qfrc_passive", "site_xpos", "site_xmat", "geom_xpos", "xmat", "qvel", "M", "geom_xmat", "cdof",
+                 "cdof_dot", "cvel", "subtree_com"):
         p[name] = o[name]
     p["fin_centre"], p["fin_te"], p["head"], p["fin_body"] = ids.fin_centre, ids.fin_te, ids.head, ids.fin_body
     p["objtype"], p["fixed"] = h.site_objtype, 1 if fixed else 0
     p["nbuoy"], p["nv"], p["added_mass"], p["nc"] = nb, h.nv, 1 if h.am_on else 0, h.nC
     p["geoms"][:nb], p["bodies"][:nb], p["kirchhoff"][:nb] = h.geoms, h.bodies, h.am_kirchhoff
     p["m_rowadr"][:h.nv], p["m_rownnz"][:h.nv], p["m_colind"][:h.nC] = h.m_rowadr, h.m_rownnz, h.m_colind
+    p["nbody"], p["ngeom"] = h.nbody, h.ngeom
+    for name, a in zip(("body_parentid", "body_rootid", "body_dofadr", "body_dofnum", "dof_bodyid", "dof_parentid"),
+                       h.tree):
+        p[name][:len(a)] = a
     p["inflow"], p["rho"], p["span"], p["half_chord"] = inflow_speed, rho, span, half_chord
     p["lift_scale"], p["reactive_scale"], p["dt"] = lift_scale, reactive_scale, h.dt
     p["buoyancy"][:nb] = h.buoyancy
