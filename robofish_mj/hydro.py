@@ -33,6 +33,7 @@ from .hydro_core import (  # noqa: F401
     fin_normal_force_core,
     lighthill_coefficients,
     mujoco_library,
+    normal_jacobian_core,
     wrench_to_qfrc_core,
 )
 
@@ -40,6 +41,7 @@ __all__ = [
     "added_mass_core",
     "add_wrench_core",
     "wrench_to_qfrc_core",
+    "normal_jacobian_core",
     "ellipsoid_fluid_core",
     "fluid_semi_axes",
     "added_mass_table",
@@ -371,7 +373,7 @@ class Hydro:
         self._vel_te = np.zeros(6)
         self._lvel = np.zeros(6)
         self._lfrc = np.zeros(6)
-        self._jac = np.zeros((3, model.nv))
+        self.site_bodyid = np.array(model.site_bodyid, dtype=np.int64)
         self._a = np.zeros(model.nv)
         self._x = np.zeros(model.nv)
         self._am_A = np.zeros((model.nv, model.nv))
@@ -384,7 +386,7 @@ class Hydro:
         self.dt = float(model.opt.timestep)
         self._ptr = {
             k: getattr(self, k).ctypes.data_as(_DOUBLE_P)
-            for k in ("_vel_c", "_vel_te", "_lvel", "_jac", "_a", "_x")
+            for k in ("_vel_c", "_vel_te", "_lvel", "_a", "_x")
         }
 
     def _field(self, d_ptr: int, name: str, rows: int, width: int) -> np.ndarray:
@@ -444,8 +446,8 @@ class Hydro:
         out = self.last
         fxmat = site_xmat[ids.fin_centre]
         normal = fxmat[[1, 4, 7]]
-        m_c = self.effective_mass(lib, m_ptr, d_ptr, ids.fin_centre, normal)
-        m_te = self.effective_mass(lib, m_ptr, d_ptr, ids.fin_te, normal)
+        m_c = self.effective_mass(lib, m_ptr, d_ptr, views, ids.fin_centre, normal)
+        m_te = self.effective_mass(lib, m_ptr, d_ptr, views, ids.fin_te, normal)
         fin_forces_core(fxmat, xmat[ids.head], self._vel_c[3:], self._vel_te[3:], out, *self.fin_args, self.dt, m_c, m_te)
         out[11] += 1.0
         out[12] += out[10] > 1.0
@@ -473,11 +475,14 @@ class Hydro:
         add_lower_csr(M[:, 0], A, self.m_rowadr, self.m_rownnz, self.m_colind)
         lib.mj_factorM(m_ptr, d_ptr)
 
-    def effective_mass(self, lib, m_ptr: int, d_ptr: int, site: int, direction: np.ndarray) -> float:
-        """1 / (a^T M^-1 a), a = J_site^T direction: the model's mass felt at a site along a unit direction (kg)."""
+    def effective_mass(self, lib, m_ptr: int, d_ptr: int, views, site: int, direction: np.ndarray) -> float:
+        """1 / (a^T M^-1 a), a = J_site^T direction: the model's mass felt at a site along a unit direction (kg).
+        ``views``: :meth:`views` of the mjData."""
         P = self._ptr
-        lib.mj_jacSite(m_ptr, d_ptr, P["_jac"], None, site)
-        np.dot(direction, self._jac, out=self._a)
+        site_xpos, cdof, subtree_com = views[1], views[8], views[11]
+        parent, root, dofadr, dofnum, _, dof_parent = self.tree
+        normal_jacobian_core(cdof, subtree_com, root, parent, dofadr, dofnum, dof_parent, int(self.site_bodyid[site]),
+                             site_xpos[site], *direction, self._a)
         lib.mj_solveM(m_ptr, d_ptr, P["_x"], P["_a"], 1)
         return 1.0 / max(float(self._a @ self._x), 1e-12)
 

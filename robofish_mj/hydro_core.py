@@ -23,6 +23,7 @@ __all__ = [
     "add_lower_csr",
     "add_wrench_core",
     "wrench_to_qfrc_core",
+    "normal_jacobian_core",
     "ellipsoid_fluid_core",
     "fin_normal_force_core",
     "lighthill_coefficients",
@@ -297,6 +298,30 @@ def add_wrench_core(W, body, point, f0, f1, f2, t0, t1, t2, subtree_com, body_ro
     W[body, 5] += f2
 
 
+def normal_jacobian_core(cdof, subtree_com, body_rootid, body_parentid, body_dofadr, body_dofnum, dof_parentid, body,
+                         point, n0, n1, n2, a):
+    """a (nv,) = J_p^T n: how each dof moves ``point`` (m, world, fixed to ``body``) along the direction n, what
+    mj_jac's translational Jacobian gives as n . J_p. From MuJoCo's cdof ([angular; linear] about the tree's centre
+    of mass o): column j is n . (v_j + w_j x r) = n . v_j + w_j . (r x n), r = point - o, over the body's dof chain."""
+    for j in range(a.shape[0]):
+        a[j] = 0.0
+    o = body_rootid[body]
+    r0 = point[0] - subtree_com[o, 0]
+    r1 = point[1] - subtree_com[o, 1]
+    r2 = point[2] - subtree_com[o, 2]
+    c0 = r1 * n2 - r2 * n1  # r x n
+    c1 = r2 * n0 - r0 * n2
+    c2 = r0 * n1 - r1 * n0
+    b = body
+    while b > 0 and body_dofnum[b] == 0:  # the nearest body of the chain with dofs
+        b = body_parentid[b]
+    j = body_dofadr[b] + body_dofnum[b] - 1 if b > 0 else -1
+    while j >= 0:
+        a[j] = (cdof[j, 3] * n0 + cdof[j, 4] * n1 + cdof[j, 5] * n2
+                + cdof[j, 0] * c0 + cdof[j, 1] * c1 + cdof[j, 2] * c2)
+        j = dof_parentid[j]
+
+
 def wrench_to_qfrc_core(W, cdof, body_parentid, dof_bodyid, qfrc):
     """Add the generalised force of the bodies' spatial forces W (nbody, 6) to qfrc (nv,): W is summed over
     subtrees in place (children after parents, so backwards), then qfrc[i] += cdof_i . W[body of dof i]
@@ -439,7 +464,7 @@ _lib = None
 
 
 def mujoco_library():
-    """ctypes handle of the libmujoco the bindings loaded (mj_objectVelocity, mj_jacSite, mj_solveM, mj_factorM)."""
+    """ctypes handle of the libmujoco the bindings loaded (mj_objectVelocity, mj_solveM, mj_factorM)."""
     global _lib
     if _lib is None:
         import mujoco
@@ -451,8 +476,6 @@ def mujoco_library():
         lib = ctypes.CDLL(str(cands[0]))
         lib.mj_objectVelocity.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, _DOUBLE_P, ctypes.c_int]
         lib.mj_objectVelocity.restype = None
-        lib.mj_jacSite.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
-        lib.mj_jacSite.restype = None
         lib.mj_solveM.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
         lib.mj_solveM.restype = None
         lib.mj_factorM.argtypes = [ctypes.c_void_p, ctypes.c_void_p]

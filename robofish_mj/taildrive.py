@@ -183,16 +183,18 @@ def drive_controls_core(phase, omega, s, ds, cos, sin, bias_gain, rate_gain, a, 
     (the per-step closed loop and the compiled one both call it). phase (rad), omega (rad/s), s, ds the
     ramp and its rate (1/s), a the amplitude scale, b the bias (rad)."""
     nh, nq = cos.shape
+    dw = np.zeros(nq)  # the wave's d/dphase per joint; ``out`` holds the wave itself until the last loop
     for q in range(nq):
-        w = 0.0
-        dw = 0.0
-        for h in range(nh):
-            ch = math.cos(h * phase)
-            sh = math.sin(h * phase)
-            w += cos[h, q] * ch + sin[h, q] * sh
-            dw += h * (sin[h, q] * ch - cos[h, q] * sh)
-        wave = a * w + b * bias_gain[q]
-        out[q] = s * wave + rate_gain[q] * (ds * wave + s * a * omega * dw)
+        out[q] = 0.0
+    for h in range(nh):  # each harmonic's cos and sin once, for every joint
+        ch = math.cos(h * phase)
+        sh = math.sin(h * phase)
+        for q in range(nq):
+            out[q] += cos[h, q] * ch + sin[h, q] * sh
+            dw[q] += h * (sin[h, q] * ch - cos[h, q] * sh)
+    for q in range(nq):
+        wave = a * out[q] + b * bias_gain[q]
+        out[q] = s * wave + rate_gain[q] * (ds * wave + s * a * omega * dw[q])
 
 
 def ramp_core(t, ramp_time):

@@ -365,3 +365,26 @@ def test_body_wrenches_map_to_qfrc_as_mj_applyFT():
     hydro.wrench_to_qfrc_core(W, d.cdof, m.body_parentid, m.dof_bodyid, ours)
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
     assert np.abs(ref).max() > 0.1
+
+
+def test_normal_jacobian_equals_mj_jacsite():
+    """normal_jacobian_core (the fin limiter's n . J_p from MuJoCo's cdof) equals n . mj_jacSite's Jacobian at both
+    fin sites, the fish bent, tilted and moving."""
+    m = model.load()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    rng = np.random.default_rng(8)
+    d.qpos[3:7] = [0.7, 0.1, -0.5, 0.3]
+    d.qpos[7:] += rng.uniform(-0.6, 0.6, m.nq - 7)
+    mujoco.mj_normalizeQuat(m, d.qpos)
+    mujoco.mj_forward(m, d)
+    ids = model.ids(m)
+    for site in (ids.fin_centre, ids.fin_te):
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        jac, a = np.zeros((3, m.nv)), np.zeros(m.nv)
+        mujoco.mj_jacSite(m, d, jac, None, site)
+        hydro.normal_jacobian_core(d.cdof, d.subtree_com, m.body_rootid, m.body_parentid, m.body_dofadr,
+                                   m.body_dofnum, m.dof_parentid, m.site_bodyid[site], d.site_xpos[site], *n, a)
+        np.testing.assert_allclose(a, n @ jac, rtol=0, atol=1e-14)
+        assert np.count_nonzero(n @ jac) >= 7

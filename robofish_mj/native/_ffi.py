@@ -2,7 +2,7 @@
 
 * Intrinsics: ``load_i64`` / ``as_voidptr`` / ``ptr_as_int`` (raw memory and pointers) and
   ``call_*``, which call a libmujoco function through its address (``mj_objectVelocity``,
-  ``mj_jacSite`` / ``mj_solveM``, and any ``void f(m, d)`` such as a callback, ``mj_step`` or
+  ``mj_solveM``, and any ``void f(m, d)`` such as a callback, ``mj_step`` or
   ``mj_factorM``). The addresses are
   arguments, so the machine code holds no process-specific number and numba can cache it.
 * Process symbols: :func:`publish` names a NumPy buffer as a symbol of the process and
@@ -33,7 +33,7 @@ from ..hydro_core import data_field_offsets, mujoco_library
 __all__ = [
     "numba", "available", "require", "drop_stale_cache", "data_field_offsets", "mujoco_library", "publish",
     "symbol_address", "jit_same_source", "load_i64", "as_voidptr", "ptr_as_int", "call_objvel",
-    "call_jacsite", "call_solvem", "call_passive",
+    "call_solvem", "call_passive",
 ]
 
 try:  # numba is optional (pip install 'robofish-mj[fast]')
@@ -144,9 +144,8 @@ if numba is not None:
         return sig, codegen
 
     @intrinsic
-    def call_ptr4_int(typingctx, fn, a, b, c, e, n):
-        """A void f(void*, void*, void*, void*, int) through its address fn: mj_jacSite(m, d, jacp,
-        jacr, site) (jacr 0 = NULL) and mj_solveM(m, d, x, y, n) share this signature."""
+    def call_solvem(typingctx, fn, a, b, c, e, n):
+        """mj_solveM(m, d, x, y, n) through its address fn: void f(void*, void*, void*, void*, int)."""
         sig = nbt.void(*([nbt.int64] * 6))
 
         def codegen(context, builder, signature, args):
@@ -157,8 +156,6 @@ if numba is not None:
             return context.get_dummy_value()
 
         return sig, codegen
-
-    call_jacsite = call_solvem = call_ptr4_int
 
     @intrinsic
     def call_passive(typingctx, fn, m, d):

@@ -14,8 +14,8 @@ model in the process):
 * ``apply_kernel(m, d, prm, out, fns)`` -- ``njit(cache=True)``:
   reads mjData's arrays through raw pointers at the byte offsets of
   :func:`robofish_mj.hydro_core.data_field_offsets`, calls libmujoco's
-  ``mj_objectVelocity`` / ``mj_jacSite`` / ``mj_solveM`` (the effective mass of the stability
-  limiter) / ``mj_factorM`` through their addresses (passed in, so the machine code holds no
+  ``mj_objectVelocity`` / ``mj_solveM`` (the effective mass of the stability limiter) /
+  ``mj_factorM`` through their addresses (passed in, so the machine code holds no
   process-specific constant and can be cached on disk). Every force goes into one spatial force
   per body, mapped to ``qfrc_passive`` in one pass over the tree at the end.
 * a ``cfunc(void(void*, void*))`` (:func:`callback`, cached on disk too) that looks the
@@ -49,7 +49,6 @@ if numba is not None:
 
     from ._ffi import (
         as_voidptr,
-        call_jacsite,
         call_objvel,
         call_passive,
         call_solvem,
@@ -77,6 +76,7 @@ MODEL = np.dtype([
     ("M", _I), ("geom_xmat", _I), ("cdof", _I), ("cdof_dot", _I), ("cvel", _I), ("subtree_com", _I),
     # ids: the fin-centre and trailing-edge sites, the head and fin bodies; the sites' object type (mjOBJ_SITE)
     ("fin_centre", _I), ("fin_te", _I), ("head", _I), ("fin_body", _I), ("objtype", _I),
+    ("fin_site_bodies", _I, 2),  # the bodies of the fin-centre and trailing-edge sites
     ("fixed", _I),  # 1 = the fish is held (inflow instead of its own velocity)
     ("nbuoy", _I), ("nv", _I),
     ("added_mass", _I),  # 1 = added mass on
@@ -104,9 +104,9 @@ MODEL = np.dtype([
 
 _compiled: dict = {}
 # The native registry mirror: rows [m_ptr, MODEL record addr, last addr]; header
-# [count, fallback callback address (0 = none), then the addresses of mj_objectVelocity, mj_jacSite,
-# mj_solveM, mj_factorM].
-_LIB_FUNCTIONS = ("mj_objectVelocity", "mj_jacSite", "mj_solveM", "mj_factorM")
+# [count, fallback callback address (0 = none), then the addresses of mj_objectVelocity, mj_solveM,
+# mj_factorM].
+_LIB_FUNCTIONS = ("mj_objectVelocity", "mj_solveM", "mj_factorM")
 _TABLE = np.zeros((CAPACITY, 3), dtype=np.int64)
 _HEAD = np.zeros(2 + len(_LIB_FUNCTIONS), dtype=np.int64)
 
@@ -125,6 +125,7 @@ if numba is not None:
     )
 
     add_wrench_core = numba.njit(cache=True)(hydro_core.add_wrench_core)
+    normal_jacobian_core = numba.njit(cache=True)(hydro_core.normal_jacobian_core)
     wrench_to_qfrc_core = numba.njit(cache=True)(hydro_core.wrench_to_qfrc_core)
     added_mass_core = jit_same_source(hydro_core.added_mass_core, add_wrench_core=add_wrench_core)
     ellipsoid_fluid_core = numba.njit(cache=True)(hydro_core.ellipsoid_fluid_core)
@@ -154,7 +155,7 @@ if numba is not None:
                         p.dof_parentid[:nv], p.geoms, p.bodies, p.am_mass, p.am_inertia, p.kirchhoff, p.nbuoy,
                         work[:ns], W, A)
         add_lower_csr(M, A, p.m_rowadr[:nv], p.m_rownnz[:nv], p.m_colind[:p.nc])
-        call_passive(fns[3], m, d)  # mj_factorM(m, d): void(m, d), the same signature
+        call_passive(fns[2], m, d)  # mj_factorM(m, d): void(m, d), the same signature
 
     @numba.njit(cache=True)
     def hull_fluid_kernel(m, d, prm, fns, s, W, subtree_com):
@@ -182,16 +183,17 @@ if numba is not None:
                             R[6] * s[6] + R[7] * s[7] + R[8] * s[8], subtree_com, root)
 
     @numba.njit(cache=True)
-    def effective_masses(m, d, sites, nx, ny, nz, nv, f_jacsite, f_solvem, work, out):
-        """1 / (a^T M^-1 a), a = J_site^T n (kg), for the two ``sites`` into ``out``: as hydro.Hydro.effective_mass.
-        ``work``: scratch of at least 7 nv."""
-        jac = work[0:3 * nv]
-        a = work[3 * nv:5 * nv]
-        x = work[5 * nv:7 * nv]
+    def effective_masses(m, d, p, site_xpos, cdof, subtree_com, nx, ny, nz, f_solvem, work, out):
+        """1 / (a^T M^-1 a), a = J_site^T n (kg), at the fin centre and trailing edge into ``out`` (2,): as
+        hydro.Hydro.effective_mass. ``p``: the MODEL record; ``work``: scratch of at least 4 nv."""
+        nv, nb = p.nv, p.nbody
+        a = work[0:2 * nv]
+        x = work[2 * nv:4 * nv]
         for k in range(2):
-            call_jacsite(f_jacsite, m, d, jac.ctypes.data, 0, sites[k])
-            for j in range(nv):
-                a[k * nv + j] = nx * jac[j] + ny * jac[nv + j] + nz * jac[2 * nv + j]
+            site = p.fin_centre if k == 0 else p.fin_te
+            normal_jacobian_core(cdof, subtree_com, p.body_rootid[:nb], p.body_parentid[:nb], p.body_dofadr[:nb],
+                                 p.body_dofnum[:nb], p.dof_parentid[:nv], p.fin_site_bodies[k], site_xpos[site],
+                                 nx, ny, nz, a[k * nv:(k + 1) * nv])
         call_solvem(f_solvem, m, d, x.ctypes.data, a.ctypes.data, 2)
         for k in range(2):
             dot = 0.0
@@ -212,8 +214,8 @@ if numba is not None:
         nv = p.nv
         nb = p.nbody
         # scratch: the hull kernel's 0:12, v_centre 12:18, v_te 18:24, fin read-out 24:35, effective masses
-        # 35:37, their work 37:37 + 7 nv, then W (nbody, 6)
-        nw = 37 + 7 * nv
+        # 35:37, their work 37:37 + 4 nv, then W (nbody, 6)
+        nw = 37 + 4 * nv
         s = np.zeros(nw + 6 * nb)
         W = s[nw:].reshape(nb, 6)
         sp = s.ctypes.data
@@ -225,6 +227,7 @@ if numba is not None:
             hull_fluid_kernel(m, d, prm, fns, s, W, subtree_com)
         site_xpos = numba.carray(as_voidptr(load_i64(d + p.site_xpos)), (max(p.fin_centre, p.fin_te) + 1, 3),
                                  np.float64)
+        cdof = numba.carray(as_voidptr(load_i64(d + p.cdof)), (nv, 6), np.float64)
         site_xmat = load_i64(d + p.site_xmat)
         geom_xpos = numba.carray(as_voidptr(load_i64(d + p.geom_xpos)), (p.ngeom, 3), np.float64)
         xmat = load_i64(d + p.xmat)
@@ -237,9 +240,8 @@ if numba is not None:
         call_objvel(fns[0], m, d, p.objtype, te, sp + 8 * 18, 0)
         fin_xmat = numba.carray(as_voidptr(site_xmat + 72 * fc), (9,), np.float64)
         head_xmat = numba.carray(as_voidptr(xmat + 72 * p.head), (9,), np.float64)
-        sites = np.empty(2, dtype=np.int64)
-        sites[0], sites[1] = fc, te
-        effective_masses(m, d, sites, fin_xmat[1], fin_xmat[4], fin_xmat[7], nv, fns[1], fns[2], s[37:nw], s[35:37])
+        effective_masses(m, d, p, site_xpos, cdof, subtree_com, fin_xmat[1], fin_xmat[4], fin_xmat[7], fns[1],
+                         s[37:nw], s[35:37])
         r = s[24:35]
         fin_forces_core(
             fin_xmat, head_xmat, s[15:18], s[21:24], r, p.fixed != 0,
@@ -250,7 +252,6 @@ if numba is not None:
         ax, ay, az = site_xpos[te, 0] - pc[0], site_xpos[te, 1] - pc[1], site_xpos[te, 2] - pc[2]
         add_wrench_core(W, p.fin_body, pc, r[0] + r[3], r[1] + r[4], r[2] + r[5], ay * r[5] - az * r[4],
                         az * r[3] - ax * r[5], ax * r[4] - ay * r[3], subtree_com, root)
-        cdof = numba.carray(as_voidptr(load_i64(d + p.cdof)), (nv, 6), np.float64)
         qfrc = numba.carray(as_voidptr(load_i64(d + p.qfrc_passive)), (nv,), np.float64)
         wrench_to_qfrc_core(W, cdof, p.body_parentid[:nb], p.dof_bodyid[:nv], qfrc)
         for i in range(11):
@@ -284,8 +285,9 @@ if numba is not None:
     drop_stale_cache("robofish_native.stamp",
                      [_HERE.parent / "hydro_core.py", _HERE / "_ffi.py", _HERE / "hydro_kernel.py"],
                      [fin_normal_force_core, lighthill_coefficients, fin_forces_core, add_wrench_core,
-                      wrench_to_qfrc_core, added_mass_core, added_mass_scratch_size, add_lower_csr, ellipsoid_fluid_core,
-                      added_mass_kernel, hull_fluid_kernel, effective_masses, apply_kernel, dispatch, _passive])
+                      wrench_to_qfrc_core, normal_jacobian_core, added_mass_core, added_mass_scratch_size,
+                      add_lower_csr, ellipsoid_fluid_core, added_mass_kernel, hull_fluid_kernel, effective_masses,
+                      apply_kernel, dispatch, _passive])
 
 
 def _build():
@@ -332,6 +334,7 @@ def kernel_args(h) -> np.ndarray:
         p[name] = o[name]
     p["fin_centre"], p["fin_te"], p["head"], p["fin_body"] = ids.fin_centre, ids.fin_te, ids.head, ids.fin_body
     p["objtype"], p["fixed"] = h.site_objtype, 1 if fixed else 0
+    p["fin_site_bodies"] = h.site_bodyid[ids.fin_centre], h.site_bodyid[ids.fin_te]
     p["nbuoy"], p["nv"], p["added_mass"], p["nc"] = nb, h.nv, 1 if h.am_on else 0, h.nC
     p["geoms"][:nb], p["bodies"][:nb], p["kirchhoff"][:nb] = h.geoms, h.bodies, h.am_kirchhoff
     p["m_rowadr"][:h.nv], p["m_rownnz"][:h.nv], p["m_colind"][:h.nC] = h.m_rowadr, h.m_rownnz, h.m_colind
