@@ -130,18 +130,10 @@ def _jacobian_added_mass(m, d, h):
     return np.tril(A), f
 
 
-def test_tree_added_mass_equals_the_jacobian_form():
+def test_tree_added_mass_equals_the_jacobian_form(bent_fish):
     """added_mass_core's composite-inertia sums on MuJoCo's tree give the per-geom Jacobian form's A and f to
     round-off, on the fish bent, tilted and moving in every dof (the fin's velocity products on, the hull's off)."""
-    m = model.load()
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    rng = np.random.default_rng(5)
-    d.qpos[3:7] = [0.9, 0.2, -0.3, 0.25]
-    d.qpos[7:] += rng.uniform(-0.5, 0.5, m.nq - 7)
-    mujoco.mj_normalizeQuat(m, d.qpos)
-    d.qvel[:] = rng.normal(0, 0.7, m.nv)
-    mujoco.mj_forward(m, d)
+    m, d, _ = bent_fish(5, quat=[0.9, 0.2, -0.3, 0.25], spread=0.5, qvel_sd=0.7)
     h = hydro.Hydro(m)
     assert set(h.am_kirchhoff) == {0, 1}
     A_ref, f_ref = _jacobian_added_mass(m, d, h)

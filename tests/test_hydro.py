@@ -346,17 +346,10 @@ def test_installed_puts_back_the_water_it_found():
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
 
 
-def test_body_wrenches_map_to_qfrc_as_mj_applyFT():
+def test_body_wrenches_map_to_qfrc_as_mj_applyFT(bent_fish):
     """add_wrench_core + wrench_to_qfrc_core (the callback's one pass over the tree) give mj_applyFT's generalised
     force for forces and torques at arbitrary points on every body, the fish bent and tilted."""
-    m = model.load()
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    rng = np.random.default_rng(3)
-    d.qpos[3:7] = [0.8, -0.3, 0.4, 0.2]
-    d.qpos[7:] += rng.uniform(-0.6, 0.6, m.nq - 7)
-    mujoco.mj_normalizeQuat(m, d.qpos)
-    mujoco.mj_forward(m, d)
+    m, d, rng = bent_fish(3, quat=[0.8, -0.3, 0.4, 0.2], spread=0.6)
     W, ours, ref = np.zeros((m.nbody, 6)), np.zeros(m.nv), np.zeros(m.nv)
     for b in list(range(1, m.nbody)) * 2:
         point, force, torque = d.xpos[b] + rng.normal(0, 0.05, 3), rng.normal(0, 1, 3), rng.normal(0, 0.01, 3)
@@ -367,17 +360,10 @@ def test_body_wrenches_map_to_qfrc_as_mj_applyFT():
     assert np.abs(ref).max() > 0.1
 
 
-def test_normal_jacobian_equals_mj_jacsite():
+def test_normal_jacobian_equals_mj_jacsite(bent_fish):
     """normal_jacobian_core (the fin limiter's n . J_p from MuJoCo's cdof) equals n . mj_jacSite's Jacobian at both
-    fin sites, the fish bent, tilted and moving."""
-    m = model.load()
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    rng = np.random.default_rng(8)
-    d.qpos[3:7] = [0.7, 0.1, -0.5, 0.3]
-    d.qpos[7:] += rng.uniform(-0.6, 0.6, m.nq - 7)
-    mujoco.mj_normalizeQuat(m, d.qpos)
-    mujoco.mj_forward(m, d)
+    fin sites, the fish bent and tilted."""
+    m, d, rng = bent_fish(8, quat=[0.7, 0.1, -0.5, 0.3], spread=0.6)
     ids = model.ids(m)
     for site in (ids.fin_centre, ids.fin_te):
         n = rng.normal(size=3)
