@@ -358,6 +358,7 @@ class Hydro:
         self.error: BaseException | None = None
         self._views: dict[int, tuple] = {}
         self._lock = threading.Lock()
+        self._apply_lock = threading.Lock()  # apply's scratch (_W, _am_A, ...) is per Hydro: one evaluation at a time
         fin = p.fin
         self.fin_args = (
             p.fluid.inflow == "fixed",
@@ -415,7 +416,11 @@ class Hydro:
 
         Every force goes into one spatial force per body (:func:`add_wrench_core`), mapped to generalised
         forces once at the end (:func:`wrench_to_qfrc_core`): what one mj_applyFT per force gives, in one
-        pass over the tree."""
+        pass over the tree. Evaluations from several threads (mujoco.rollout) take turns."""
+        with self._apply_lock:
+            self._apply(m_ptr, d_ptr)
+
+    def _apply(self, m_ptr: int, d_ptr: int) -> None:
         lib = mujoco_library()
         views = self.views(d_ptr)
         qfrc, site_xpos, site_xmat, geom_xpos, xmat, qvel, M, geom_xmat, cdof, cdof_dot, cvel, subtree_com = views

@@ -107,27 +107,98 @@ class _PythonAddedMass:
         hydro.wrench_to_qfrc_core(W, d.cdof, self.tree[0], self.tree[4], d.qfrc_passive)
 
 
-def _jacobian_added_mass(m, d, h):
+def _jacobian_added_mass(m, d, geoms, bodies, mass, inertia, kirchhoff):
     """Reference for added_mass_core: the same Kirchhoff reaction per geom from mj_jac / mj_jacDot at its centre,
     A = sum J_p^T R M_A R^T J_p + J_r^T R I_A R^T J_r and f = sum J^T (F, T), in plain NumPy."""
     A, f = np.zeros((m.nv, m.nv)), np.zeros(m.nv)
-    for k, (g, b) in enumerate(zip(h.geoms, h.bodies)):
+    for k, (g, b) in enumerate(zip(geoms, bodies)):
         jp, jr, jpd, jrd = (np.zeros((3, m.nv)) for _ in range(4))
         point = d.geom_xpos[g].copy()
         mujoco.mj_jac(m, d, jp, jr, point, b)
         mujoco.mj_jacDot(m, d, jpd, jrd, point, b)
         R = d.xmat[b].reshape(3, 3)
-        Ma, Ia = np.diag(h.am_mass[k]), np.diag(h.am_inertia[k])
+        Ma, Ia = np.diag(mass[k]), np.diag(inertia[k])
         Bp, Br = R.T @ jp, R.T @ jr
         A += Bp.T @ Ma @ Bp + Br.T @ Ia @ Br
         v, w, ab, alb = Bp @ d.qvel, Br @ d.qvel, R.T @ jpd @ d.qvel, R.T @ jrd @ d.qvel
         F = -Ma @ (ab - np.cross(w, v))
         T = -Ia @ alb
-        if h.am_kirchhoff[k]:
+        if kirchhoff[k]:
             F -= np.cross(w, Ma @ v)
             T -= np.cross(v, Ma @ v) + np.cross(w, Ia @ w)
         f += Bp.T @ F + Br.T @ T
     return np.tril(A), f
+
+
+def _tree_added_mass(m, d, geoms, bodies, mass, inertia, kirchhoff):
+    """added_mass_core + wrench_to_qfrc_core: the callback's (A, f)."""
+    tree = [np.asarray(x, dtype=np.int64) for x in (m.body_parentid, m.body_rootid, m.body_dofadr, m.body_dofnum,
+                                                      m.dof_bodyid, m.dof_parentid)]
+    A, W, f = np.zeros((m.nv, m.nv)), np.zeros((m.nbody, 6)), np.zeros(m.nv)
+    hydro.added_mass_core(d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.xmat, d.geom_xpos, d.qvel, *tree,
+                          np.asarray(geoms), np.asarray(bodies), mass, inertia, np.asarray(kirchhoff), len(geoms),
+                          np.zeros(hydro.added_mass_scratch_size(m.nbody)), W, A)
+    hydro.wrench_to_qfrc_core(W, d.cdof, tree[0], tree[4], f)
+    return A, f
+
+
+_GENERAL_TREE = """
+<mujoco><option gravity="0 0 0" density="0"/>
+  <worldbody>
+    <geom name="on_world" type="sphere" size="0.02" pos="0.3 0 0"/>
+    <body name="static" pos="0 0.2 0"><geom type="sphere" size="0.02"/></body>
+    <body name="swing" pos="0 0 0.1"><joint type="hinge" axis="0 1 0"/><geom type="capsule" size="0.01 0.05"/>
+      <body name="welded" pos="0.1 0 0" euler="10 20 30"><geom type="box" size="0.02 0.01 0.03"/>
+        <body name="balled" pos="0.05 0 0"><joint type="ball"/><geom type="ellipsoid" size="0.03 0.01 0.02"/></body>
+      </body>
+    </body>
+    <body name="slider" pos="0 -0.2 0"><joint type="slide" axis="1 0 0"/><joint type="hinge" axis="0 0 1"/>
+      <geom type="box" size="0.03 0.02 0.01" pos="0.02 0 0"/></body>
+    <body name="free_a" pos="0.5 0 0"><freejoint/><geom type="ellipsoid" size="0.04 0.02 0.01"/>
+      <body name="tail_a" pos="0.06 0 0"><joint type="hinge" axis="0 0 1"/><geom type="box" size="0.03 0.005 0.02"/></body>
+    </body>
+    <body name="free_b" pos="-0.5 0 0"><freejoint/><geom type="sphere" size="0.03"/>
+      <body name="stuck_b" pos="0 0.05 0"><geom type="sphere" size="0.01" pos="0.01 0 0"/></body>
+    </body>
+  </worldbody>
+</mujoco>"""
+
+
+def test_tree_cores_on_a_general_tree():
+    """The tree cores against MuJoCo's own Jacobians on a model the fish is not: several trees (two free bodies,
+    a hinge and a slide+hinge on the world), bodies with no dofs (static, and welded mid-chain), a ball joint
+    and a geom on the world itself, every geom with added mass, velocity products on and off."""
+    m = mujoco.MjModel.from_xml_string(_GENERAL_TREE)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(21)
+    d.qpos[:] = rng.uniform(-0.8, 0.8, m.nq)
+    mujoco.mj_normalizeQuat(m, d.qpos)
+    d.qvel[:] = rng.normal(0, 1.0, m.nv)
+    mujoco.mj_forward(m, d)
+    assert len(set(m.body_rootid[1:])) >= 5 and (m.body_dofnum[1:] == 0).sum() >= 3
+    assert np.ptp(d.subtree_com[np.unique(m.body_rootid[1:])], axis=0).max() > 0.5  # the trees' origins differ
+    geoms = np.arange(m.ngeom)
+    bodies = m.geom_bodyid.astype(np.int64)
+    mass, inertia = rng.uniform(0.01, 0.1, (m.ngeom, 3)), rng.uniform(1e-5, 1e-4, (m.ngeom, 3))
+    kirchhoff = rng.integers(0, 2, m.ngeom)
+    A, f = _tree_added_mass(m, d, geoms, bodies, mass, inertia, kirchhoff)
+    A_ref, f_ref = _jacobian_added_mass(m, d, geoms, bodies, mass, inertia, kirchhoff)
+    np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-12 * np.abs(A_ref).max())
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * np.abs(f_ref).max())
+    # forces on every body, world included, against mj_applyFT; n . J_p against mj_jac at a point of every body
+    W, ours, ref = np.zeros((m.nbody, 6)), np.zeros(m.nv), np.zeros(m.nv)
+    for b in range(m.nbody):
+        point, force, torque = d.xpos[b] + rng.normal(0, 0.05, 3), rng.normal(0, 1, 3), rng.normal(0, 0.1, 3)
+        hydro.add_wrench_core(W, b, point, *force, *torque, d.subtree_com, m.body_rootid)
+        mujoco.mj_applyFT(m, d, force, torque, point, b, ref)
+        n = rng.normal(size=3)
+        jac, a = np.zeros((3, m.nv)), np.zeros(m.nv)
+        mujoco.mj_jac(m, d, jac, None, point, b)
+        hydro.normal_jacobian_core(d.cdof, d.subtree_com, m.body_rootid, m.body_parentid, m.body_dofadr,
+                                   m.body_dofnum, m.dof_parentid, b, point, *n, a)
+        np.testing.assert_allclose(a, n @ jac, rtol=0, atol=1e-14, err_msg=f"body {b}")
+    hydro.wrench_to_qfrc_core(W, d.cdof, m.body_parentid, m.dof_bodyid, ours)
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 
 
 def test_tree_added_mass_equals_the_jacobian_form(bent_fish):
@@ -136,12 +207,9 @@ def test_tree_added_mass_equals_the_jacobian_form(bent_fish):
     m, d, _ = bent_fish(5, quat=[0.9, 0.2, -0.3, 0.25], spread=0.5, qvel_sd=0.7)
     h = hydro.Hydro(m)
     assert set(h.am_kirchhoff) == {0, 1}
-    A_ref, f_ref = _jacobian_added_mass(m, d, h)
-    A, W, f = np.zeros((m.nv, m.nv)), np.zeros((m.nbody, 6)), np.zeros(m.nv)
-    hydro.added_mass_core(d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.xmat, d.geom_xpos, d.qvel, *h.tree, h.geoms,
-                          h.bodies, h.am_mass, h.am_inertia, h.am_kirchhoff, len(h.geoms), np.zeros(hydro.added_mass_scratch_size(m.nbody)),
-                          W, A)
-    hydro.wrench_to_qfrc_core(W, d.cdof, h.tree[0], h.tree[4], f)
+    args = (h.geoms, h.bodies, h.am_mass, h.am_inertia, h.am_kirchhoff)
+    A_ref, f_ref = _jacobian_added_mass(m, d, *args)
+    A, f = _tree_added_mass(m, d, *args)
     np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-12 * np.abs(A_ref).max())
     np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * np.abs(f_ref).max())
     assert np.abs(f_ref).max() > 1e-3 and not np.triu(A, 1).any()

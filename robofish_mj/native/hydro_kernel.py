@@ -5,7 +5,7 @@ fluid forces, buoyancy -rho V g at each buoyant geom's centre, fin lift at the f
 Lighthill's reactive force at the trailing edge), computed by the *same* Python source: the
 scalar cores of ``hydro_core`` (``fin_forces_core``, ``fin_normal_force_core``,
 ``lighthill_coefficients``, ``added_mass_core``, ``ellipsoid_fluid_core``, ``add_wrench_core``,
-``wrench_to_qfrc_core``) are compiled here with ``numba.njit``. The Python path stays the reference;
+``wrench_to_qfrc_core``, ``normal_jacobian_core``) are compiled here with ``numba.njit``. The Python path stays the reference;
 ``tests/test_native.py`` checks the two agree to round-off (ARCHITECTURE rule 12).
 
 Layout (all compiled code is model-independent, so one compile serves every
