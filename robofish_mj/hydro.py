@@ -22,6 +22,7 @@ import numpy as np
 from .hydro_core import (  # noqa: F401
     DATA_FIELDS,
     LAST_SIZE,
+    add_local_wrench_core,
     add_lower_csr,
     add_wrench_core,
     added_mass_core,
@@ -440,7 +441,7 @@ class Hydro:
             lf = self._lfrc
             lf[:] = 0.0
             ellipsoid_fluid_core(self._lvel, self.fluid_semi[k], self.fluid_coef[k], self.fluid_rho, self.fluid_beta, lf)
-            add_wrench_core(W, int(self.fluid_bodies[k]), geom_xpos[g], *(R @ lf[3:]), *(R @ lf[:3]), subtree_com, root)
+            add_local_wrench_core(W, int(self.fluid_bodies[k]), geom_xpos[g], geom_xmat[g], lf, subtree_com, root)
         # Buoyancy: -rho V g at each hull geom's centre of volume (world z up).
         for k in range(len(self.geoms)):
             add_wrench_core(W, int(self.bodies[k]), geom_xpos[self.geoms[k]], 0.0, 0.0, self.buoyancy[k], 0.0, 0.0, 0.0,

@@ -22,6 +22,7 @@ __all__ = [
     "added_mass_scratch_size",
     "add_lower_csr",
     "add_wrench_core",
+    "add_local_wrench_core",
     "wrench_to_qfrc_core",
     "normal_jacobian_core",
     "ellipsoid_fluid_core",
@@ -130,7 +131,7 @@ def fin_forces_core(
 
 def added_mass_scratch_size(nbody):
     """Length of :func:`added_mass_core`'s ``scratch`` for a model of ``nbody`` bodies (the world included)."""
-    return 42 * nbody + 66
+    return 42 * nbody + 72
 
 
 def added_mass_core(cdof, cdof_dot, cvel, subtree_com, xmat, points, qvel, body_parentid, body_rootid, body_dofadr,
@@ -154,7 +155,7 @@ def added_mass_core(cdof, cdof_dot, cvel, subtree_com, xmat, points, qvel, body_
     Computed on MuJoCo's kinematic tree instead of with one Jacobian per geom (Featherstone 2008,
     §6.2, the composite-rigid-body algorithm that builds M itself): each geom's added mass becomes a
     6x6 spatial inertia S_k about its tree's centre of mass o (MuJoCo's com-based frame: world axes,
-    [angular; linear]), and its explicit force a spatial force there (as :func:`add_wrench_core`); the
+    [angular; linear]), and its explicit force a spatial force there (:func:`add_local_wrench_core`); the
     inertias are summed over subtrees (C), then A[i, j] = cdof_j . (C_body(i) cdof_i) for j = i and its
     ancestor dofs.
     The point's velocity and its acceleration at qacc = 0 come from MuJoCo's cvel and cdof_dot:
@@ -185,6 +186,7 @@ def added_mass_core(cdof, cdof_dot, cvel, subtree_com, xmat, points, qvel, body_
     Q = scratch[42 * nbody + 27:42 * nbody + 36].reshape(3, 3)
     Ci = scratch[42 * nbody + 36:42 * nbody + 42]
     V = scratch[42 * nbody + 42:42 * nbody + 66].reshape(8, 3)  # one geom's velocities, world then body axes
+    TF = scratch[42 * nbody + 66:42 * nbody + 72]  # one geom's explicit torque and force, body axes
     for i in range(42 * nbody):
         scratch[i] = 0.0
     for b in range(1, nbody):  # bodies come after their parents
@@ -226,25 +228,22 @@ def added_mass_core(cdof, cdof_dot, cvel, subtree_com, xmat, points, qvel, body_
         ma0, ma1, ma2 = mass[k, 0], mass[k, 1], mass[k, 2]
         ia0, ia1, ia2 = inertia[k, 0], inertia[k, 1], inertia[k, 2]
         # explicit part of -M_A dv/dt with dv/dt = R^T(J_p qacc + dJ_p qvel) - w x v, and of -I_A dw/dt
-        F0 = -ma0 * (ab0 - (wb1 * v2 - wb2 * v1))
-        F1 = -ma1 * (ab1 - (wb2 * v0 - wb0 * v2))
-        F2 = -ma2 * (ab2 - (wb0 * v1 - wb1 * v0))
-        T0 = -ia0 * al0
-        T1 = -ia1 * al1
-        T2 = -ia2 * al2
+        TF[3] = -ma0 * (ab0 - (wb1 * v2 - wb2 * v1))
+        TF[4] = -ma1 * (ab1 - (wb2 * v0 - wb0 * v2))
+        TF[5] = -ma2 * (ab2 - (wb0 * v1 - wb1 * v0))
+        TF[0] = -ia0 * al0
+        TF[1] = -ia1 * al1
+        TF[2] = -ia2 * al2
         if kirchhoff[k] != 0:
             p0, p1, p2 = ma0 * v0, ma1 * v1, ma2 * v2
             L0, L1, L2 = ia0 * wb0, ia1 * wb1, ia2 * wb2
-            F0 -= wb1 * p2 - wb2 * p1
-            F1 -= wb2 * p0 - wb0 * p2
-            F2 -= wb0 * p1 - wb1 * p0
-            T0 -= v1 * p2 - v2 * p1 + wb1 * L2 - wb2 * L1
-            T1 -= v2 * p0 - v0 * p2 + wb2 * L0 - wb0 * L2
-            T2 -= v0 * p1 - v1 * p0 + wb0 * L1 - wb1 * L0
-        # to world axes (R), at p
-        add_wrench_core(W, b, points[g], R[0] * F0 + R[1] * F1 + R[2] * F2, R[3] * F0 + R[4] * F1 + R[5] * F2,
-                        R[6] * F0 + R[7] * F1 + R[8] * F2, R[0] * T0 + R[1] * T1 + R[2] * T2,
-                        R[3] * T0 + R[4] * T1 + R[5] * T2, R[6] * T0 + R[7] * T1 + R[8] * T2, subtree_com, body_rootid)
+            TF[3] -= wb1 * p2 - wb2 * p1
+            TF[4] -= wb2 * p0 - wb0 * p2
+            TF[5] -= wb0 * p1 - wb1 * p0
+            TF[0] -= v1 * p2 - v2 * p1 + wb1 * L2 - wb2 * L1
+            TF[1] -= v2 * p0 - v0 * p2 + wb2 * L0 - wb0 * L2
+            TF[2] -= v0 * p1 - v1 * p0 + wb0 * L1 - wb1 * L0
+        add_local_wrench_core(W, b, points[g], R, TF, subtree_com, body_rootid)
         # S_k about o: [[I_w - [r]x M_w [r]x, [r]x M_w], [-M_w [r]x, M_w]], M_w = R M_A R^T, I_w = R I_A R^T
         X[0, 0], X[0, 1], X[0, 2] = 0.0, -r2, r1  # [r]x
         X[1, 0], X[1, 1], X[1, 2] = r2, 0.0, -r0
@@ -296,6 +295,19 @@ def add_wrench_core(W, body, point, f0, f1, f2, t0, t1, t2, subtree_com, body_ro
     W[body, 3] += f0
     W[body, 4] += f1
     W[body, 5] += f2
+
+
+def add_local_wrench_core(W, body, point, R, local, subtree_com, body_rootid):
+    """:func:`add_wrench_core` of a torque and force given in a frame's axes: ``local`` (6,) = [torque; force]
+    (N m, N), ``R`` (9,) row-major with the frame's axes as columns (mjData.xmat / geom_xmat rows), rotated to
+    world axes (R local) and applied at ``point`` (m)."""
+    add_wrench_core(W, body, point,
+                    R[0] * local[3] + R[1] * local[4] + R[2] * local[5],
+                    R[3] * local[3] + R[4] * local[4] + R[5] * local[5],
+                    R[6] * local[3] + R[7] * local[4] + R[8] * local[5],
+                    R[0] * local[0] + R[1] * local[1] + R[2] * local[2],
+                    R[3] * local[0] + R[4] * local[1] + R[5] * local[2],
+                    R[6] * local[0] + R[7] * local[1] + R[8] * local[2], subtree_com, body_rootid)
 
 
 def normal_jacobian_core(cdof, subtree_com, body_rootid, body_parentid, body_dofadr, body_dofnum, dof_parentid, body,

@@ -5,7 +5,8 @@ fluid forces, buoyancy -rho V g at each buoyant geom's centre, fin lift at the f
 Lighthill's reactive force at the trailing edge), computed by the *same* Python source: the
 scalar cores of ``hydro_core`` (``fin_forces_core``, ``fin_normal_force_core``,
 ``lighthill_coefficients``, ``added_mass_core``, ``ellipsoid_fluid_core``, ``add_wrench_core``,
-``wrench_to_qfrc_core``, ``normal_jacobian_core``) are compiled here with ``numba.njit``. The Python path stays the reference;
+``add_local_wrench_core``, ``wrench_to_qfrc_core``, ``normal_jacobian_core``) are compiled here with
+``numba.njit``. The Python path stays the reference;
 ``tests/test_native.py`` checks the two agree to round-off (ARCHITECTURE rule 12).
 
 Layout (all compiled code is model-independent, so one compile serves every
@@ -127,7 +128,8 @@ if numba is not None:
     add_wrench_core = numba.njit(cache=True)(hydro_core.add_wrench_core)
     normal_jacobian_core = numba.njit(cache=True)(hydro_core.normal_jacobian_core)
     wrench_to_qfrc_core = numba.njit(cache=True)(hydro_core.wrench_to_qfrc_core)
-    added_mass_core = jit_same_source(hydro_core.added_mass_core, add_wrench_core=add_wrench_core)
+    add_local_wrench_core = jit_same_source(hydro_core.add_local_wrench_core, add_wrench_core=add_wrench_core)
+    added_mass_core = jit_same_source(hydro_core.added_mass_core, add_local_wrench_core=add_local_wrench_core)
     ellipsoid_fluid_core = numba.njit(cache=True)(hydro_core.ellipsoid_fluid_core)
     add_lower_csr = numba.njit(cache=True)(hydro_core.add_lower_csr)
     added_mass_scratch_size = numba.njit(cache=True)(hydro_core.added_mass_scratch_size)
@@ -177,10 +179,7 @@ if numba is not None:
             for i in range(6, 12):
                 s[i] = 0.0
             ellipsoid_fluid_core(s[0:6], p.fluid_semi[k], p.fluid_coef[k], p.fluid_rho, p.fluid_beta, s[6:12])
-            add_wrench_core(W, p.fluid_bodies[k], geom_xpos[g], R[0] * s[9] + R[1] * s[10] + R[2] * s[11],
-                            R[3] * s[9] + R[4] * s[10] + R[5] * s[11], R[6] * s[9] + R[7] * s[10] + R[8] * s[11],
-                            R[0] * s[6] + R[1] * s[7] + R[2] * s[8], R[3] * s[6] + R[4] * s[7] + R[5] * s[8],
-                            R[6] * s[6] + R[7] * s[7] + R[8] * s[8], subtree_com, root)
+            add_local_wrench_core(W, p.fluid_bodies[k], geom_xpos[g], R, s[6:12], subtree_com, root)
 
     @numba.njit(cache=True)
     def effective_masses(m, d, p, site_xpos, cdof, subtree_com, nx, ny, nz, f_solvem, work, out):
@@ -285,9 +284,9 @@ if numba is not None:
     drop_stale_cache("robofish_native.stamp",
                      [_HERE.parent / "hydro_core.py", _HERE / "_ffi.py", _HERE / "hydro_kernel.py"],
                      [fin_normal_force_core, lighthill_coefficients, fin_forces_core, add_wrench_core,
-                      wrench_to_qfrc_core, normal_jacobian_core, added_mass_core, added_mass_scratch_size,
-                      add_lower_csr, ellipsoid_fluid_core, added_mass_kernel, hull_fluid_kernel, effective_masses,
-                      apply_kernel, dispatch, _passive])
+                      add_local_wrench_core, wrench_to_qfrc_core, normal_jacobian_core, added_mass_core,
+                      added_mass_scratch_size, add_lower_csr, ellipsoid_fluid_core, added_mass_kernel,
+                      hull_fluid_kernel, effective_masses, apply_kernel, dispatch, _passive])
 
 
 def _build():
