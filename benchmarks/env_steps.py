@@ -9,14 +9,14 @@ drifts from one minute to the next, so only ratios within a round count):
 * physics, Python loop: the same model with the same hydrodynamics callback installed, from the
   same initial state, the same controls (the rows the env planned, recorded in a first episode),
   for the same simulated time: ``ctrl[:] = row; mujoco.mj_step(m, d)`` per physics step;
-* physics, native block: the same, the rows written from C by ``native.block.BlockControl``
-  during ``mujoco.mj_step(m, d, n_sub)`` per control step (no Python per physics step);
+* physics, native block: the same, one ``native.block.step_rows`` call per control step (the rows
+  and the ``mj_step`` calls in machine code: no Python per physics step), the env's own stepper;
 * bare physics: the Python loop after ``env.close()`` (no callback: context only);
 * env + autopilot policy (``--autopilot``): ``tasks.run(env, tasks.autopilot_policy(env))``.
 
 Ratios: env steps/s x n_sub over each physics rate (same simulated time, so = physics wall / env wall).
 
-    .venv/bin/python benchmarks/env_steps.py [--task swim] [--seconds 3] [--repeats 5] [--autopilot]
+    .venv/bin/python benchmarks/env_steps.py [--task swim] [--seconds 3] [--repeats 9] [--autopilot]
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--task", default="swim", choices=tasks.ALL_TASKS)
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per episode")
-    ap.add_argument("--repeats", type=int, default=5, help="alternating rounds (medians)")
+    ap.add_argument("--repeats", type=int, default=9, help="alternating rounds (medians)")
     ap.add_argument("--no-legacy-step", action="store_true", help="environment_kwargs legacy_step=False")
     ap.add_argument("--autopilot", action="store_true", help="also time the autopilot policy through the env")
     a = ap.parse_args()

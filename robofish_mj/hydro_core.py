@@ -504,11 +504,12 @@ DATA_FIELDS = (
 
 
 def data_field_offsets(model) -> dict[str, int]:
-    """Byte offsets inside mjData of the pointer fields in DATA_FIELDS, ``qpos`` and ``ctrl``, and of ``time``.
+    """Byte offsets inside mjData of the pointer fields in DATA_FIELDS, ``qpos`` and ``ctrl``, of ``time``,
+    and of ``warning_number`` (the int32 ``warning[0].number``; the mjWarningStat entries are 8 bytes apart).
 
     Found by scanning a template MjData for each array's address (and for a
     marker value written into ``time``); the struct layout is the same for every
-    mjData of this MuJoCo build.
+    mjData of this MuJoCo build. The warning counts are a view into the struct itself.
     """
     import struct
 
@@ -538,6 +539,10 @@ def data_field_offsets(model) -> dict[str, int]:
     missing = set(wanted) - set(found)
     if missing:
         raise RuntimeError(f"could not locate mjData fields {sorted(missing)}; unsupported MuJoCo build")
+    warn = d.warning.number  # a strided view of the struct's own mjWarningStat array
+    found["warning_number"] = warn.ctypes.data - base
+    if warn.strides != (8,) or not 0 < found["warning_number"] < limit:
+        raise RuntimeError("unexpected mjData warning layout; unsupported MuJoCo build")
     # ``buffer`` is the pointer stored just before ``arena`` before ``qpos``; we
     # validate cached views with the qpos pointer itself.
     del d

@@ -33,6 +33,7 @@ __all__ = [
     "Readout",
     "place",
     "advance",
+    "step_times",
     "DivergenceError",
     "check_finite",
     "check_advanced",
@@ -142,6 +143,11 @@ def advance(model, data, nstep: int = 1, *, split: bool = False) -> None:
     mujoco.mj_step1(model, data)
 
 
+def step_times(t_abs0: float, dt: float, nstep: int) -> np.ndarray:
+    """d.time after 0..nstep steps from t_abs0 (s), (nstep + 1,): MuJoCo adds dt once per step, in this order."""
+    return np.add.accumulate(np.concatenate(([float(t_abs0)], np.full(int(nstep), float(dt)))))
+
+
 class Readout:
     """The common read-outs of one state, computed at once (:meth:`FishState.read`).
 
@@ -151,6 +157,16 @@ class Readout:
     """
 
     __slots__ = ("position", "rotation", "euler", "velocity", "joint_angles", "ballast", "fin_thrust")
+
+    @classmethod
+    def from_flat(cls, flat: np.ndarray, fin_thrust: float) -> "Readout":
+        """Views of one (27,) array: position (3), rotation (9, row-major), euler (3), velocity (6),
+        joint angles (4), ballast (2), the layout of ``robofish_mj.native.block.read_state``."""
+        r = cls()
+        r.position, r.rotation, r.euler = flat[0:3], flat[3:12].reshape(3, 3), flat[12:15]
+        r.velocity, r.joint_angles, r.ballast = flat[15:21], flat[21:25], flat[25:27]
+        r.fin_thrust = float(fin_thrust)
+        return r
 
 
 SENSORS = ("cb_pos", "head_quat", "head_vel", "head_gyro", "tail_tip")  # robofish.xml's sensors, read in NED

@@ -555,7 +555,7 @@ def test_random_path_seeding_and_validation():
         paths.random_path(0, duration=-1.0)
 
 
-# --- the fast control step: the n physics steps in one MuJoCo call --------------------------
+# --- the fast control step: the n physics steps in one native call --------------------------
 def _episode(name, legacy, monkeypatch, *, fast, steps=25, inject=None):
     """Observations, rewards, the drive's phase / sub-step count and the state of a short episode."""
     from robofish_mj.tasks.physics import Physics
@@ -593,7 +593,7 @@ def _episode(name, legacy, monkeypatch, *, fast, steps=25, inject=None):
 @pytest.mark.parametrize("name", ["swim", "heading", "dive", "track_p2"])
 @pytest.mark.parametrize("legacy", [True, False])
 def test_block_step_equals_per_substep_path(name, legacy, monkeypatch):
-    """Physics.step's one-call control step (BlockControl writes the plan's rows from C) gives the
+    """Physics.step's one-call control step (native.block.step_rows: the plan's rows and MuJoCo's steps) gives the
     per-sub-step hook path's observations, rewards, drive phase and state to the bit."""
     from robofish_mj.native import block as native_control
 
@@ -643,18 +643,19 @@ def _full_state(m, d):
 
 
 def test_block_step_divergence_is_reported_as_per_step(monkeypatch):
-    """A MuJoCo warning inside the one-call step rewinds it and reruns it per sub-step: the same
-    DivergenceError (time and cause) and drive phase as the per-step path."""
+    """A state MuJoCo resets inside the one-call step ends it there, as the per-step path: the same
+    DivergenceError (time and cause) and drive phase."""
     fast = _episode("swim", True, monkeypatch, fast=True, steps=6, inject=True)
     slow_ = _episode("swim", True, monkeypatch, fast=False, steps=6, inject=True)
     assert fast[:3] == slow_[:3]
     assert fast[0].startswith("simulation diverged at t = 0.05") and "mjWARN_BADQPOS" in fast[0]
-    assert fast[3][-1] is True  # the block path handed the diverging step to the per-step loop
+    assert fast[3][-1] is True  # the block path took the diverging control step itself
 
 
 @pytest.mark.parametrize("t0", [0.0, 0.2, 0.495, 1.0])
 def test_plan_kernel_equals_numpy_drive(t0):
-    """The compiled plan (taildrive's scalar cores) == TailDrive.controls and the accumulated phase."""
+    """The compiled plan (taildrive's scalar cores) == the drive's split, TailDrive.controls and the
+    accumulated phase; the ballast references go into the plan and into ctrl."""
     from robofish_mj.params import DEFAULT
     from robofish_mj.tasks import base
     from robofish_mj.taildrive import tail_drive
@@ -666,9 +667,14 @@ def test_plan_kernel_equals_numpy_drive(t0):
     for u, b in ((1.0, 0.0), (0.4, 0.3), (2.5, -0.2)):
         f, amp = drive.split(u, b)
         omega = 2 * math.pi * f
-        phases, plan = np.empty(10), np.empty((10, 8))
-        base._plan_native(1.3, omega * 1e-3, t0, 1e-3, drive.ramp_time, omega, amp, b, drive.cos, drive.sin,
-                          drive.bias_gain, drive.rate_gain, tail, ballast, np.array([0.01, -0.01]), phases, plan)
+        phases, plan, ctrl = np.empty(10), np.empty((10, 8)), np.zeros(8)
+        consts = np.array([1e-3, drive.ramp_time, *drive.split_args])
+        packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
+        cols = np.concatenate([[drive.cos.shape[0], 6], tail, ballast]).astype(np.int64)
+        got_omega = base._plan_native(np.array([u, b, 0.01, -0.01]), 1.3, t0, consts, packed, cols, phases, plan,
+                                      ctrl)
+        assert got_omega == omega
+        np.testing.assert_array_equal(ctrl, [0.0] * 6 + [0.01, -0.01])
         ref_phases, ref = base._plan_numpy(drive, 1.3, omega * 1e-3, t0, 1e-3, omega, amp, b, 10)
         np.testing.assert_array_equal(phases, ref_phases)
         np.testing.assert_allclose(plan[:, :6], ref, rtol=0, atol=1e-15)
@@ -690,9 +696,9 @@ def test_tolerance_equals_dm_control():
 
 
 @pytest.mark.parametrize("legacy", [True, False])
-def test_block_step_rewinds_a_warning_mid_block(legacy, monkeypatch):
-    """A warning in the middle of the one-call step (a NaN control in row 4: mjWARN_BADCTRL) rewinds
-    the block and reruns it per sub-step: the per-step path's error, phase and state."""
+def test_block_step_warning_mid_block_as_per_step(legacy, monkeypatch):
+    """A warning in the middle of the one-call step (a NaN control in row 4: mjWARN_BADCTRL) gives the
+    per-step path's error, phase and state."""
     from robofish_mj.tasks.base import FishTask
     from robofish_mj.tasks.physics import Physics
 
@@ -720,3 +726,94 @@ def test_block_step_rewinds_a_warning_mid_block(legacy, monkeypatch):
     assert "mjWARN_BADCTRL" in out[0][0]
     assert out[0][:3] == out[1][:3]
     np.testing.assert_array_equal(out[0][3], out[1][3])
+
+
+def test_native_readout_equals_fishstate_read():
+    """Physics.readout's compiled read-outs (native.block.read_state) == plant.FishState.read to the bit,
+    on swimming, turning and tilted states, and the fin thrust 0 after close."""
+    from robofish_mj.native import block
+
+    if not block.available():
+        pytest.skip("numba missing")
+    env = tasks.load("dive", task_kwargs("dive"), {"time_limit": 2.0})
+    try:
+        env.reset()
+        ph = env.physics
+        for k, a in enumerate(random_actions(env, 40, seed=3)):
+            env.step(a)
+            if k % 4:
+                continue
+            got = ph.readout()
+            want = ph._state.read(ph.data.ptr, ph.hydro.last[6])
+            assert got.fin_thrust == want.fin_thrust
+            for name in ("position", "rotation", "euler", "velocity", "joint_angles", "ballast"):
+                np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+        assert ph.readout().fin_thrust != 0.0
+        ph.close()
+        assert ph.readout().fin_thrust == 0.0
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("n_sub", [None, 5])
+def test_track_path_table_equals_path(n_sub):
+    """The track task's reference and reference velocity (read from its table of control-step times)
+    equal the path evaluated at d.time, with its own control step and with another one (n_sub_steps 5:
+    the table misses and the path is evaluated alone)."""
+    kw = {"time_limit": 0.6, **({"n_sub_steps": n_sub} if n_sub else {})}
+    env = tasks.load("track_p2", {"random": 0}, kw)
+    try:
+        env.reset()
+        ph, path = env.physics, env.task.path
+        for a in random_actions(env, 40, seed=2):
+            o = env.step(a).observation
+            t = ph.data.time
+            np.testing.assert_allclose(o["reference"], path.position(t), rtol=0, atol=1e-15)
+            to_body = ph.readout().rotation.T
+            np.testing.assert_allclose(o["reference_velocity_body"], to_body @ path.velocity(t), rtol=0, atol=1e-15)
+        table = env.task._table
+        assert (table[5] > 0) == (n_sub is None)  # its own control step hits the table; another one does not
+    finally:
+        env.close()
+
+
+def test_block_step_refuses_a_python_control_callback():
+    """A Python control callback (the bindings' errors need their own calls) sends the control step to
+    the per-step loop; the callback runs at every physics step, as in mj_step."""
+    env = tasks.load("swim", task_kwargs("swim"), {"time_limit": 1.0})
+    calls = []
+    try:
+        env.reset()
+        env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+        mujoco.set_mjcb_control(lambda m, d: calls.append(d.time))
+        stepper = env.physics._block
+        assert stepper is None or not stepper.usable()
+        env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+        assert len(calls) == 10
+    finally:
+        mujoco.set_mjcb_control(None)
+        env.close()
+    if stepper is not None:
+        assert stepper.usable()
+
+
+def test_block_step_catches_a_runaway_velocity(monkeypatch):
+    """|qvel| > plant.MAX_QVEL without a MuJoCo warning (the kernel's quick check) is a DivergenceError
+    naming the speed, on the one-call step as on the per-step path."""
+    from robofish_mj.tasks.physics import Physics
+
+    msgs = []
+    for fast in (True, False):
+        monkeypatch.setattr(Physics, "_block_ok", None if fast else False)
+        env = tasks.load("swim", task_kwargs("swim"), {"time_limit": 1.0})
+        try:
+            env.reset()
+            env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+            env.physics.data.qvel[6] = 2e3  # rad/s on the first tail joint: a runaway MuJoCo does not warn of
+            with pytest.raises(tasks.DivergenceError) as info:
+                env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+            msgs.append(str(info.value))
+            assert (env.physics._block is not None) == fast
+        finally:
+            env.close()
+    assert msgs[0] == msgs[1] and "|qvel|" in msgs[0], msgs

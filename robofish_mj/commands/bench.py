@@ -230,21 +230,18 @@ def loop_wall(m, data0, plan: np.ndarray) -> float:
 
 
 def block_wall(m, data0, plan: np.ndarray, n_sub: int) -> float:
-    """Wall seconds of ``mj_step(m, d, n_sub)`` per control step, the rows written from C
-    (``native.block.BlockControl``: no Python per physics step)."""
+    """Wall seconds of ``native.block.step_rows`` per control step from a copy of data0: the rows of
+    ``n_sub`` physics steps and their ``mj_step`` calls in one native call (no Python per physics step)."""
     import copy
 
-    import mujoco
-
-    from ..native.block import BlockControl
+    from ..native.block import BlockStepper
 
     d = copy.copy(data0)
-    with BlockControl(m, d, np.arange(m.nu), max_rows=n_sub) as block:
-        t0 = time.perf_counter()
-        for k in range(0, plan.shape[0], n_sub):
-            block.arm(d.time, plan[k:k + n_sub])
-            mujoco.mj_step(m, d, n_sub)
-        return time.perf_counter() - t0
+    stepper = BlockStepper(m, d, np.arange(m.nu))
+    t0 = time.perf_counter()
+    for k in range(0, plan.shape[0], n_sub):
+        stepper.step(plan[k:k + n_sub], split=False)
+    return time.perf_counter() - t0
 
 
 def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict:
@@ -252,8 +249,8 @@ def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict
 
     The env (``tasks.load(task)``) steps ``seconds`` of ``ENV_ACTION``; its physics alone steps the
     same model, hydrodynamics, initial state and control rows (recorded from the env) for the same
-    simulated time, once in a Python loop of ``mj_step`` and once as ``mj_step(m, d, n_sub)`` per
-    control step (``block``). Rounds alternate; medians of the per-round ratios env / physics
+    simulated time, once in a Python loop of ``mj_step`` and once as one ``native.block.step_rows``
+    call per control step (``block``: the env's own stepper without the env). Rounds alternate; medians of the per-round ratios env / physics
     (= physics wall / env wall, the same simulated time).
     """
     import statistics

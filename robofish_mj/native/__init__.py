@@ -5,8 +5,9 @@
 * ``hydro_kernel`` -- the passive-force kernel (buoyancy, fin, added mass: the cores of
   ``robofish_mj.hydro_core`` compiled) and the native callback's registry, which
   ``robofish_mj.hydro.installed`` edits through :func:`register` / :func:`unregister`.
-* ``block`` -- :class:`~robofish_mj.native.block.BlockControl`: per-step ctrl rows written from C
-  inside ``mj_step(m, d, n)``.
+* ``block`` -- a dm-control task's control step in one call: :func:`~robofish_mj.native.block.step_rows`
+  (a ctrl row, then one MuJoCo step, for each row, and the state check) and
+  :func:`~robofish_mj.native.block.read_state` (the common read-outs in NED).
 * ``loop_kernel`` -- the compiled closed loop (:func:`~robofish_mj.native.loop_kernel.run_samples`,
   its record columns and parameter layouts).
 

@@ -1,164 +1,235 @@
-"""Per-step controls inside one MuJoCo call: ``mj_step(m, d, nstep)`` with a row of ctrl per step.
+"""A control step in one native call: a row of ctrl, then one physics step, for each row.
 
 The dm-control tasks act every 10 physics steps, but the tail's servo references change
 every step (the beat). Written from Python every step they cost more than the physics. The
-task plans the rows of a whole control step at once (``robofish_mj.taildrive``), and a numba
-``cfunc`` installed as ``mjcb_control`` copies row k into ``d.ctrl`` during step k of
-``mj_step(m, d, nstep=n)``: the env stepped at 0.55x its physics with it, 0.41x without
-(``benchmarks/env_steps.py``, before the hull's fluid forces moved into the callback and halved the
-physics' cost). Results equal the per-step loop to the bit
-(``tests/test_tasks.py`` checks it).
+task plans the rows of a whole control step at once (``robofish_mj.taildrive``), and
+:func:`step_rows`, a numba function, runs the per-step loop itself: ``d.ctrl[acts] = rows[k]``,
+then ``mj_step`` (or, in dm_control's ``legacy_step`` order, ``mj_step2`` then ``mj_step1``),
+called through libmujoco's addresses, stopping after a step in which MuJoCo reset a bad state
+(``d.time`` did not advance), as the Python loop does. The same calls in the same order as that
+loop, so the same trajectory to the bit (``tests/test_tasks.py`` checks it), with no Python per
+physics step and no control callback to install.
 
-The callback acts only on the (model, data) pairs armed through :class:`BlockControl`
-and otherwise calls the control callback installed before it (a native one) or nothing.
+It runs without the GIL. MuJoCo's own errors (``mju_error``) are not turned into Python exceptions
+on this path (the bindings do that only around their own calls): use it with native callbacks only
+(:meth:`BlockStepper.usable`).
 """
 
 from __future__ import annotations
 
 import ctypes
-import threading
 from pathlib import Path
 
 import numpy as np
 
 from . import _ffi
-from ._ffi import available, data_field_offsets
+from ._ffi import available, data_field_offsets, mujoco_library
 
-__all__ = ["BlockControl", "available"]
+__all__ = ["BlockStepper", "StateReader", "available", "step_rows", "read_state", "READ_SIZE"]
 
-CAPACITY = 64
-# rows: [m_ptr, d_ptr, buffer address, nrow, actuator-id address, nact, times address ([t0, dt])]
-_TABLE = np.zeros((CAPACITY, 7), dtype=np.int64)
-# header: [count, fallback control callback address, time offset, ctrl offset]
-_HEAD = np.zeros(4, dtype=np.int64)
-_LOCK = threading.RLock()
-_STATE: dict = {"cfunc": None, "previous": None, "users": 0}
+READ_SIZE = 27  # entries of read_state's output
 
 
 if _ffi.numba is not None:
     import numba
-    from numba import types as nbt
 
-    from ._ffi import as_voidptr, call_passive, load_i64, ptr_as_int, publish, symbol_address
+    from ..model import euler_zyx as _euler_zyx
+    from ._ffi import as_voidptr, call_objvel, call_passive, load_i64
+
+    euler_zyx = numba.njit(cache=True)(_euler_zyx)
 
     @numba.njit(cache=True)
-    def control_dispatch(m, d, table_addr, head_addr):
-        """Write the armed block's row for this step into d->ctrl, or call the fallback."""
-        head = numba.carray(as_voidptr(head_addr), (4,), np.int64)
-        table = numba.carray(as_voidptr(table_addr), (CAPACITY, 7), np.int64)
-        for i in range(head[0]):
-            if table[i, 0] == m and table[i, 1] == d:
-                time = numba.carray(as_voidptr(d + head[2]), (1,), np.float64)[0]
-                times = numba.carray(as_voidptr(table[i, 6]), (2,), np.float64)
-                nrow, nact = table[i, 3], table[i, 5]
-                k = int(round((time - times[0]) / times[1]))
-                if 0 <= k < nrow:
-                    ctrl = numba.carray(as_voidptr(load_i64(d + head[3])), (1 << 20,), np.float64)
-                    acts = numba.carray(as_voidptr(table[i, 4]), (nact,), np.int64)
-                    buf = numba.carray(as_voidptr(table[i, 2]), (nrow, nact), np.float64)
-                    for j in range(nact):
-                        ctrl[acts[j]] = buf[k, j]
-                return
-        if head[1] != 0:
-            call_passive(head[1], m, d)  # same void(m, d) signature
+    def read_state(cfg, vel, rn, out):
+        """The common read-outs of ``plant.FishState.read``, in NED, into out (READ_SIZE,).
 
+        out: position of the centre of buoyancy (3, m), body-to-earth rotation (9, row-major),
+        euler roll, pitch, yaw (3, rad), body velocity [u, v, w, p, q, r] (6, m/s, rad/s), chain
+        joint angles (4, rad), ballast displacements (2, m). NED = F (MuJoCo) with F = diag(1, -1, -1);
+        R_ned = F R F (docs/model.md, "Frames and states").
 
-if _ffi.numba is not None:
-    publish("robofish_control_table", _TABLE)
-    publish("robofish_control_head", _HEAD)
-    _table_address = symbol_address("robofish_control_table")
-    _head_address = symbol_address("robofish_control_head")
+        Args:
+            cfg: [mjModel address, mjData address, mj_objectVelocity's address, mjData byte offsets of
+                the site_xpos, xmat and qpos pointers, cb site, head body, chain qpos (4), ballast qpos (2),
+                mjOBJ_SITE] (:class:`StateReader`).
+            vel (6,), rn (3, 3): scratch.
+        """
+        m, d = cfg[0], cfg[1]
+        site_xpos = numba.carray(as_voidptr(load_i64(d + cfg[3]) + 24 * cfg[6]), (3,), np.float64)
+        xm = numba.carray(as_voidptr(load_i64(d + cfg[4]) + 72 * cfg[7]), (3, 3), np.float64)
+        qpos = numba.carray(as_voidptr(load_i64(d + cfg[5])), (1 << 20,), np.float64)
+        f = (1.0, -1.0, -1.0)
+        for i in range(3):
+            out[i] = site_xpos[i] * f[i]
+            for j in range(3):
+                rn[i, j] = xm[i, j] * (f[i] * f[j])
+                out[3 + 3 * i + j] = rn[i, j]
+        out[12], out[13], out[14] = euler_zyx(rn)
+        call_objvel(cfg[2], m, d, cfg[14], cfg[6], vel.ctypes.data, 1)  # [angular; linear], site frame
+        out[15], out[16], out[17] = vel[3], -vel[4], -vel[5]
+        out[18], out[19], out[20] = vel[0], -vel[1], -vel[2]
+        for i in range(4):
+            out[21 + i] = qpos[cfg[8 + i]]
+        for i in range(2):
+            out[25 + i] = qpos[cfg[12 + i]]
 
+    @numba.njit(cache=True, nogil=True)
+    def step_rows(cfg, rows, split, max_qvel, out, warnings):
+        """For each row k: d->ctrl[acts] = rows[k], then one physics step; then the state's quick check.
 
-def _control(m_ptr, d_ptr):
-    """The control callback (compiled as a cached cfunc by _build: the tables are process symbols)."""
-    control_dispatch(ptr_as_int(m_ptr), ptr_as_int(d_ptr), _table_address(), _head_address())
+        Args:
+            cfg: [mjModel address, mjData address, mj_step, mj_step1, mj_step2 addresses, mjData byte
+                offsets of time, the ctrl, qpos and qvel pointers and warning[0].number, mjNWARNING, nq,
+                nv, nact, the nact actuator ids] (:class:`BlockStepper`).
+            rows: (n, nact) controls.
+            split: 1 for dm_control's legacy_step order (``mj_step1`` of the present state has run:
+                each step is ``mj_step2`` then ``mj_step1``), 0 for ``mj_step``.
+            max_qvel: the largest |qvel| the quick check accepts (m/s, rad/s).
+            out: (2,) written: d->time before the last step taken (s); 1.0 if the state passed the
+                quick check (no new MuJoCo warning, qpos finite, every |qvel| <= max_qvel: a NaN fails), else 0.0.
+            warnings: (mjNWARNING,) int32, written: the warning counts before the first step.
 
+        Returns:
+            n when every step advanced the time; -(k + 1) when MuJoCo reset the state in step k
+            (the steps after it are not taken).
+        """
+        m, d = cfg[0], cfg[1]
+        time = numba.carray(as_voidptr(d + cfg[5]), (1,), np.float64)
+        ctrl = numba.carray(as_voidptr(load_i64(d + cfg[6])), (1 << 20,), np.float64)
+        nwarn, nq, nv, nact = cfg[10], cfg[11], cfg[12], cfg[13]
+        # mjWarningStat is {int lastinfo; int number}: from warning[0].number, every other int32
+        warn = numba.carray(as_voidptr(d + cfg[9]), (2 * nwarn - 1,), np.int32)
+        for i in range(nwarn):
+            warnings[i] = warn[2 * i]
+        taken = rows.shape[0]
+        for k in range(rows.shape[0]):
+            for j in range(nact):
+                ctrl[cfg[14 + j]] = rows[k, j]
+            t = time[0]
+            out[0] = t
+            if split:
+                call_passive(cfg[4], m, d)  # mj_step2(m, d): the same void(m, d) signature
+                call_passive(cfg[3], m, d)  # mj_step1
+            else:
+                call_passive(cfg[2], m, d)  # mj_step
+            if time[0] <= t:
+                taken = -(k + 1)
+                break
+        ok = 1.0
+        for i in range(nwarn):
+            if warn[2 * i] != warnings[i]:
+                ok = 0.0
+        qpos = numba.carray(as_voidptr(load_i64(d + cfg[7])), (nq,), np.float64)
+        qvel = numba.carray(as_voidptr(load_i64(d + cfg[8])), (nv,), np.float64)
+        total = 0.0
+        for i in range(nq):
+            total += qpos[i]
+        if not np.isfinite(total):
+            ok = 0.0
+        for i in range(nv):
+            if not abs(qvel[i]) <= max_qvel:
+                ok = 0.0
+        out[1] = ok
+        return taken
 
-if _ffi.numba is not None:
     _here = Path(__file__).resolve().parent
-    _ffi.drop_stale_cache("robofish_native_control.stamp", [_here / "block.py", _here / "_ffi.py"],
-                            [control_dispatch, _control])
+    _ffi.drop_stale_cache("robofish_native_block.stamp", [_here / "block.py", _here / "_ffi.py", _here.parent / "model.py"],
+                          [step_rows, read_state, euler_zyx])
 
 
-def _build():
-    if _STATE["cfunc"] is None:
-        _ffi.require()
-        _STATE["cfunc"] = numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr), cache=True)(_control)
-    return _STATE["cfunc"]
+def functions() -> np.ndarray:
+    """[mj_step, mj_step1, mj_step2] addresses (int64), as :func:`step_rows` takes them."""
+    lib = mujoco_library()
+    return np.array([ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
+                     for name in ("mj_step", "mj_step1", "mj_step2")], dtype=np.int64)
 
 
-class BlockControl:
-    """Arm per-step controls for one (model, data) pair; use as a context manager.
+_CALLBACKS_SEEN: list = [None]  # the (mjcb_control, mjcb_passive) addresses last found native
+
+
+def _callback_words():
+    """ctypes views of libmujoco's mjcb_control and mjcb_passive (the installed callbacks' addresses)."""
+    lib = mujoco_library()
+    return ctypes.c_void_p.in_dll(lib, "mjcb_control"), ctypes.c_void_p.in_dll(lib, "mjcb_passive")
+
+
+class BlockStepper:
+    """:func:`step_rows` bound to one (model, data) pair and its actuators.
 
     Args:
-        model, data: the MjModel and MjData to drive.
-        actuators: actuator ids whose controls the rows hold, (nact,).
-        max_rows: the longest block (steps).
-
-    ``arm(t0, rows)``: during the step that starts at d.time = t0 + k dt, the
-    callback writes ``rows[k]`` into ``d.ctrl[actuators]``; outside the block it
-    leaves ``d.ctrl`` alone.
+        model, data: the MjModel and MjData to step.
+        actuators: the actuator ids each row's columns hold, (nact,).
     """
 
-    def __init__(self, model, data, actuators, *, max_rows: int = 64):
+    _words = None  # (mjcb_control, mjcb_passive) ctypes views, shared
+
+    def __init__(self, model, data, actuators):
+        from ..plant import MAX_QVEL
+
+        _ffi.require()
+        self.model, self.data = model, data
+        self.opt = model.opt  # the model's options (a view: later edits show)
+        acts = np.ascontiguousarray(actuators, dtype=np.int64)
+        offs = data_field_offsets(model)
+        self.cfg = np.concatenate([
+            [model._address, data._address], functions(),
+            [offs["time"], offs["ctrl"], offs["qpos"], offs["qvel"], offs["warning_number"]],
+            [len(data.warning.number), model.nq, model.nv, acts.size], acts]).astype(np.int64)
+        self.nact = acts.size
+        self.out = np.zeros(2)  # [d.time before the last step taken (s), 1.0 if the quick check passed]
+        self.warnings = np.zeros(len(data.warning.number), dtype=np.int32)  # warning counts before the last call
+        self._max_qvel = float(MAX_QVEL)
+        if BlockStepper._words is None:
+            BlockStepper._words = _callback_words()
+
+    def usable(self) -> bool:
+        """True where no Python control or passive callback is installed (those need the bindings' error
+        handling). The full check runs when the installed callbacks' addresses change."""
         import mujoco
 
-        self.model, self.data = model, data
-        self.acts = np.ascontiguousarray(actuators, dtype=np.int64)
-        self.buf = np.zeros((int(max_rows), self.acts.size))
-        self.times = np.array([0.0, float(model.opt.timestep)])
+        control, passive = self._words
+        key = (control.value, passive.value)
+        if key == _CALLBACKS_SEEN[0]:
+            return True
+        for cb in (mujoco.get_mjcb_control(), mujoco.get_mjcb_passive()):
+            if cb is not None and not isinstance(cb, ctypes._CFuncPtr):
+                return False
+        _CALLBACKS_SEEN[0] = key
+        return True
+
+    def step(self, rows: np.ndarray, *, split: bool) -> int:
+        """Step len(rows) physics steps, ctrl[actuators] = rows[k] before step k (see :func:`step_rows`);
+        rows: a float64 ndarray (n, nact).
+
+        Returns len(rows), or -(k + 1) when MuJoCo reset the state in step k. Afterwards ``out[0]`` is
+        d.time at the start of the last step taken (s), ``out[1]`` 1.0 if the state passed the quick
+        check (no new warning, finite qpos, |qvel| <= ``plant.MAX_QVEL``), and ``warnings`` holds the
+        warning counts from before the call.
+        """
+        if rows.ndim != 2 or rows.shape[1] != self.nact:
+            raise ValueError(f"rows must have shape (n, {self.nact}), got {rows.shape}")
+        return step_rows(self.cfg, rows, 1 if split else 0, self._max_qvel, self.out, self.warnings)
+
+
+class StateReader:
+    """:func:`read_state` bound to one (model, data) pair of a robofish model.
+
+    Args:
+        model, data: the MjModel and MjData; ids: ``robofish_mj.model.ids(model)``.
+    """
+
+    def __init__(self, model, data, ids):
+        import mujoco
+
+        _ffi.require()
         offs = data_field_offsets(model)
-        self._offsets = (offs["time"], offs["ctrl"])
-        self._row = None
-        self._mujoco = mujoco
+        objvel = ctypes.cast(mujoco_library().mj_objectVelocity, ctypes.c_void_p).value
+        self.cfg = np.array([model._address, data._address, objvel, offs["site_xpos"], offs["xmat"], offs["qpos"],
+                             ids.cb_site, ids.head, *ids.chain_qpos, *ids.ballast_qpos, int(mujoco.mjtObj.mjOBJ_SITE)],
+                            dtype=np.int64)
+        self._vel, self._rn = np.zeros(6), np.zeros((3, 3))
 
-    def __enter__(self) -> "BlockControl":
-        mujoco = self._mujoco
-        with _LOCK:
-            cf = _build()
-            if _STATE["users"] == 0:
-                prev = mujoco.get_mjcb_control()
-                if prev is not None and not isinstance(prev, ctypes._CFuncPtr):
-                    raise RuntimeError("a Python control callback is installed; native block control can chain only "
-                                       "native ones. Remove it with mujoco.set_mjcb_control(None).")
-                _STATE["previous"] = prev
-                _HEAD[1] = ctypes.cast(prev, ctypes.c_void_p).value or 0 if prev is not None else 0
-                _HEAD[2], _HEAD[3] = self._offsets
-                mujoco.set_mjcb_control(cf.ctypes)
-            n = int(_HEAD[0])
-            if n >= CAPACITY:
-                raise RuntimeError(f"more than {CAPACITY} block controls at once")
-            self._row = (self.model._address, self.data._address, self.buf.ctypes.data, 0,
-                         self.acts.ctypes.data, self.acts.size, self.times.ctypes.data)
-            _TABLE[n] = self._row
-            _HEAD[0] = n + 1
-            _STATE["users"] += 1
-        return self
-
-    def arm(self, t0: float, rows: np.ndarray) -> None:
-        """Rows (n, nact) for the n steps starting at simulated time t0 (s)."""
-        n = rows.shape[0]
-        if n > self.buf.shape[0]:
-            raise ValueError(f"block of {n} steps exceeds max_rows={self.buf.shape[0]}")
-        self.buf[:n] = rows
-        self.times[0] = t0
-        with _LOCK:
-            for i in range(int(_HEAD[0])):
-                if _TABLE[i, 1] == self.data._address and _TABLE[i, 0] == self.model._address:
-                    _TABLE[i, 3] = n
-
-    def __exit__(self, *exc) -> None:
-        with _LOCK:
-            n = int(_HEAD[0])
-            for i in range(n):
-                if _TABLE[i, 1] == self.data._address and _TABLE[i, 0] == self.model._address:
-                    _TABLE[i] = _TABLE[n - 1]
-                    _TABLE[n - 1] = 0
-                    _HEAD[0] = n - 1
-                    break
-            _STATE["users"] -= 1
-            if _STATE["users"] == 0:
-                self._mujoco.set_mjcb_control(_STATE["previous"])
-                _STATE["previous"] = None
-                _HEAD[1] = 0
+    def read(self) -> np.ndarray:
+        """A fresh (READ_SIZE,) array of the present state's read-outs (:func:`read_state`'s layout)."""
+        out = np.empty(READ_SIZE)
+        read_state(self.cfg, self._vel, self._rn, out)
+        return out

@@ -37,6 +37,7 @@ from .. import taildrive
 from ..control import core
 from ..hydro_core import LAST_SIZE
 from ..model import euler_zyx as _euler_zyx
+from ..plant import step_times
 from . import _ffi
 from ._ffi import available, mujoco_library
 
@@ -86,11 +87,6 @@ RECORD = np.dtype([("t", _F), ("position", _F, 3), ("euler", _F, 3), ("velocity"
                    ("fin_thrust", _F), ("qpos", _F, MAX_NQ)])
 # Return codes of run_samples besides the number of steps taken (>= 0).
 LOST_TIME, RESET = -1, -2
-
-
-def step_times(t_abs0: float, dt: float, nstep: int) -> np.ndarray:
-    """d.time after 0..nstep steps from t_abs0 (s), (nstep + 1,): MuJoCo adds dt once per step, in this order."""
-    return np.add.accumulate(np.concatenate(([float(t_abs0)], np.full(int(nstep), float(dt)))))
 
 
 if _ffi.numba is not None:

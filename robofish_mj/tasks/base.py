@@ -111,27 +111,43 @@ if _native.numba is not None:
     _nb = _native.numba
     _ramp_core = _nb.njit(cache=True)(taildrive.ramp_core)
     _drive_controls_core = _nb.njit(cache=True)(taildrive.drive_controls_core)
+    _split_drive_core = _nb.njit(cache=True)(taildrive.split_drive_core)
 
     @_nb.njit(cache=True)
-    def _plan_kernel(phase, step, t0, dt, ramp_time, omega, amp, bias, cos, sin, bias_gain, rate_gain, tail,
-                     ballast, ballast_ref, phases, plan):
-        """Fill phases (n,) and plan (n, nu): per step the phase + step (the accumulated sum of
-        _plan_numpy), the tail drive at the step's end time (taildrive's scalar cores, as the
-        compiled closed loop) into the tail columns, the ballast references into theirs."""
-        out = np.empty(cos.shape[1])
+    def _plan_kernel(command, phase, t0, consts, drive, cols, phases, plan, ctrl):
+        """Plan a control step of command [speed drive, bias (rad), ballast x, y (m)]: the drive split into
+        f and a (taildrive.split_drive_core), then per step the phase + 2 pi f dt (the accumulated sum of
+        _plan_numpy) and the tail drive at the step's end time (taildrive's scalar cores, as the compiled
+        closed loop) into plan's tail columns, the ballast references into theirs and into ctrl.
+
+        consts: [dt (s), ramp time (s), TailDrive.split_args (5)]; drive: the TailDrive's cos (nh rows),
+        sin (nh rows), bias_gain and rate_gain stacked, (2 nh + 2, nact); cols: [nh, ntail, the ntail tail
+        actuator ids, the ballast actuator ids]. Returns omega = 2 pi f (rad/s).
+        """
+        nh, ntail = cols[0], cols[1]
+        cos, sin, bias_gain, rate_gain = drive[:nh], drive[nh:2 * nh], drive[2 * nh], drive[2 * nh + 1]
+        dt, ramp_time, bias = consts[0], consts[1], command[1]
+        f, amp = _split_drive_core(command[0], bias, consts[2], consts[3], consts[4], consts[5], consts[6])
+        omega = 2.0 * math.pi * f
+        step = omega * dt
+        out = np.empty(drive.shape[1])
+        nb = cols.shape[0] - 2 - ntail
         for k in range(phases.shape[0]):
             phase = phase + step
             phases[k] = phase
             s, ds = _ramp_core(t0 + dt * (k + 1), ramp_time)
             _drive_controls_core(phase, omega, s, ds, cos, sin, bias_gain, rate_gain, amp, bias, out)
-            for j in range(tail.shape[0]):
-                plan[k, tail[j]] = out[j]
-            for j in range(ballast.shape[0]):
-                plan[k, ballast[j]] = ballast_ref[j]
+            for j in range(ntail):
+                plan[k, cols[2 + j]] = out[j]
+            for j in range(nb):
+                plan[k, cols[2 + ntail + j]] = command[2 + j]
+        for j in range(nb):
+            ctrl[cols[2 + ntail + j]] = command[2 + j]
+        return omega
 
     _here = Path(__file__).resolve().parent.parent
     _native.drop_stale_cache("robofish_task_plan.stamp", [_here / "tasks" / "base.py", _here / "taildrive.py"],
-                             [_plan_kernel, _ramp_core, _drive_controls_core])
+                             [_plan_kernel, _ramp_core, _drive_controls_core, _split_drive_core])
     _plan_native = _plan_kernel
 
 
@@ -211,7 +227,7 @@ class FishTask(base.Task):
         self._spec = None
         self._readout = None  # physics.readout() of the state after the current control step (see after_step)
         self._drive_cache = None  # (params, TailDrive): tail_drive's lru_cache hashes the whole FishParams
-        self._plan_cols = None  # (nu, tail actuator ids, ballast ids, whether they cover every actuator)
+        self._plan_cols = None  # what planning needs besides the command (_plan_setup)
         self.initial_position = np.zeros(3)  # NED m, after noise (set each episode)
         self.initial_yaw = 0.0
 
@@ -283,7 +299,7 @@ class FishTask(base.Task):
         a = np.asarray(action, dtype=float)
         if a.shape != spec.shape:
             raise ValueError(f"action must have shape {spec.shape} ({spec.name}), got {a.shape}")
-        if not math.isfinite(a.sum()) and not np.all(np.isfinite(a)):  # a finite sum: all finite
+        if not math.isfinite(sum(a.tolist())) and not np.all(np.isfinite(a)):  # a finite sum: all finite
             raise ValueError(f"action must be finite, got {a.tolist()}")
         return _clip(a, spec.minimum, spec.maximum)
 
@@ -303,36 +319,40 @@ class FishTask(base.Task):
         references are held.
         """
         self._command = a
-        d = physics.data.ptr
-        dt = physics.model.ptr.opt.timestep
-        n = max(1, int(round(CONTROL_TIMESTEP / dt)))
-        t0 = d.time
-        drive = self._tail_drive(physics)
-        bias = float(a[1])
-        f, amp = drive.split(float(a[0]), bias)
-        self._omega = omega = 2.0 * math.pi * f
-        step = omega * dt
+        d = physics.mj_data
         cols = self._plan_cols
-        if cols is None or cols[0] != d.ctrl.shape[0]:
-            tail = np.array(self._servo_ids + self._motor_ids, dtype=np.int64)
-            full = np.array_equal(np.sort(np.concatenate([tail, self._ballast_ids])), np.arange(d.ctrl.shape[0]))
-            cols = self._plan_cols = (d.ctrl.shape[0], tail, np.array(self._ballast_ids, dtype=np.int64), full)
-        _, tail, ballast, full = cols
-        if full:  # every actuator is planned: no held rows to copy
-            plan = np.empty((n, cols[0]))
-        else:
-            plan = np.repeat(d.ctrl[None, :], n, axis=0)
-        ballast_ref = a[2:4]
+        if cols is None or cols[0] is not d:  # set up once an episode (dt read then, as dm_control's n_sub_steps)
+            cols = self._plan_cols = self._plan_setup(physics)
+        _, ctrl, tail, ballast, full, n, drive, consts, packed, pcols = cols
+        plan = np.empty((n, ctrl.shape[0])) if full else np.repeat(ctrl[None, :], n, axis=0)  # full: no held rows
         if _plan_native is not None and self.native_plan:
             self._phases = phases = np.empty(n)
-            _plan_native(self._phase, step, t0, dt, drive.ramp_time, omega, amp, bias, drive.cos, drive.sin,
-                         drive.bias_gain, drive.rate_gain, tail, ballast, ballast_ref, phases, plan)
+            self._omega = _plan_native(a, self._phase, d.time, consts, packed, pcols, phases, plan, ctrl)
         else:
-            self._phases, ctrl = _plan_numpy(drive, self._phase, step, t0, dt, omega, amp, bias, n)
-            plan[:, tail] = ctrl
-            plan[:, ballast] = ballast_ref
+            bias, dt = float(a[1]), consts[0]
+            f, amp = drive.split(float(a[0]), bias)
+            self._omega = omega = 2.0 * math.pi * f
+            self._phases, rows = _plan_numpy(drive, self._phase, omega * dt, d.time, dt, omega, amp, bias, n)
+            plan[:, tail] = rows
+            plan[:, ballast] = a[2:4]
+            ctrl[ballast] = a[2:4]
         self._plan, self._sub = plan, 0
-        d.ctrl[ballast] = ballast_ref
+
+    def _plan_setup(self, physics) -> tuple:
+        """What planning needs besides the command: (the MjData, its ctrl, the tail actuator ids, the
+        ballast ids, whether they cover every actuator, steps per control step, the TailDrive,
+        [dt, ramp time, TailDrive.split_args], and the drive and the columns as _plan_kernel takes them)."""
+        d, m = physics.mj_data, physics.mj_model
+        tail = np.array(self._servo_ids + self._motor_ids, dtype=np.int64)
+        ballast = np.array(self._ballast_ids, dtype=np.int64)
+        full = np.array_equal(np.sort(np.concatenate([tail, ballast])), np.arange(m.nu))
+        dt = m.opt.timestep
+        drive = self._tail_drive(physics)
+        consts = np.array([dt, drive.ramp_time, *drive.split_args])
+        packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
+        pcols = np.concatenate([[drive.cos.shape[0], tail.size], tail, ballast]).astype(np.int64)
+        return (d, d.ctrl, tail, ballast, full, max(1, int(round(CONTROL_TIMESTEP / dt))), drive, consts, packed,
+                pcols)
 
     def _tail_drive(self, physics):
         """tail_drive(physics.params, GAIT), remembered for this params object."""
@@ -400,19 +420,17 @@ class FishTask(base.Task):
     def get_observation(self, physics) -> OrderedDict:
         """Common read-outs (NED, SI) then the task's own; every entry a finite float64 array."""
         r = self._readout = self.readout(physics)  # kept for task_observations
-        obs = OrderedDict()
-        obs["position"] = r.position  # NED m, centre of buoyancy
-        obs["euler"] = r.euler  # roll, pitch, yaw (rad)
-        obs["velocity"] = r.velocity  # u, v, w (m/s), p, q, r (rad/s), body NED
-        obs["joint_angles"] = r.joint_angles  # theta_2..theta_5 (rad)
-        obs["ballast"] = r.ballast  # dl_x, dl_y (m)
-        obs["fin_thrust"] = np.array([r.fin_thrust])  # N
-        obs.update(self.task_observations(physics))
-        self._readout = None  # the control step's read-outs are used up: later calls read the state afresh
-        out = OrderedDict()
-        for k, v in obs.items():  # the read-outs are fresh float64 (n,) arrays already
+        out = OrderedDict()  # the read-outs are fresh float64 (n,) arrays already
+        out["position"] = r.position  # NED m, centre of buoyancy
+        out["euler"] = r.euler  # roll, pitch, yaw (rad)
+        out["velocity"] = r.velocity  # u, v, w (m/s), p, q, r (rad/s), body NED
+        out["joint_angles"] = r.joint_angles  # theta_2..theta_5 (rad)
+        out["ballast"] = r.ballast  # dl_x, dl_y (m)
+        out["fin_thrust"] = np.array([r.fin_thrust])  # N
+        for k, v in self.task_observations(physics).items():
             out[k] = v if type(v) is np.ndarray and v.ndim == 1 and v.dtype == np.float64 \
                 else np.asarray(v, dtype=np.float64).reshape(-1)
+        self._readout = None  # the control step's read-outs are used up: later calls read the state afresh
         return out
 
     def get_termination(self, physics):

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 
+import numpy as np
+
 
 from ..control.guidance import wrap_angle
 from ..params import FishParams
@@ -53,7 +55,8 @@ class Heading(FishTask):
         return float(wrap_angle(self.target_heading - self.readout(physics).euler[2]))
 
     def task_observations(self, physics) -> OrderedDict:
-        return OrderedDict(target_heading=[self.target_heading], heading_error=[self.heading_error(physics)])
+        return OrderedDict(target_heading=np.array([self.target_heading]),
+                           heading_error=np.array([self.heading_error(physics)]))
 
     def get_reward(self, physics) -> float:
         return float(tolerance(self.heading_error(physics), bounds=(-HEADING_BOUND, HEADING_BOUND),

@@ -14,12 +14,10 @@ pieces of plumbing that belong to the simulated world, not to a task:
   gait at the physics time of each step; the Physics never decides what goes
   into ``ctrl`` itself. When the hook's controls for the coming steps are known
   in advance, the Task also sets ``substep_plan`` (see :class:`SubstepPlan`):
-  ``step(n)`` then runs the n steps in one MuJoCo call, the planned ctrl rows
-  written from C by ``robofish_mj.native.block.BlockControl`` (the same
-  controls at the same steps, so the same trajectory to the bit), with no
-  Python per sub-step. A step that meets a MuJoCo warning is rewound and
-  rerun through the hook, one step at a time, so a divergence is reported
-  (time, cause, state) exactly as by the per-step loop.
+  ``step(n)`` then runs the n steps in one native call
+  (``robofish_mj.native.block.step_rows``: the per-step loop itself, ctrl rows
+  and MuJoCo steps, compiled; the same calls, so the same trajectory and the
+  same divergence report to the bit), with no Python per sub-step.
 * divergence detection: every step / forward (``check_invalid_state``) raises
   :class:`DivergenceError` (a ``plant.DivergenceError`` and a dm_control
   ``PhysicsError``) naming the simulated time and the cause when MuJoCo warns
@@ -37,7 +35,6 @@ rad. MuJoCo's own world is z up, y port (``robofish_mj.model.NED_FLIP``).
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import logging
 import math
 
@@ -64,7 +61,7 @@ class DivergenceError(plant.DivergenceError, _control.PhysicsError):
     """
 
 
-_INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION  # everything mj_step reads: state, ctrl, warm start
+_RK4 = mujoco.mjtIntegrator.mjINT_RK4.value
 
 
 class SubstepPlan:
@@ -95,9 +92,12 @@ class Physics(dm_mujoco.Physics):
     _hydro_stack: contextlib.ExitStack | None = None
     _hydro: hydro.Hydro | None = None
     _state: FishState | None = None
+    mj_model = None  # the raw mujoco.MjModel (= model.ptr), set with the data
+    mj_data = None  # the raw mujoco.MjData (= data.ptr)
     substep_control = None  # callable(physics) -> None, run before each physics step; set by a Task
     substep_plan = None  # a SubstepPlan for substep_control (its rows known ahead), or None; set by a Task
-    _block = None  # native.block.BlockControl of this model / data (built on first use)
+    _block = None  # native.block.BlockStepper of this model / data (built on first use)
+    _reader = None  # native.block.StateReader of this model / data, False without numba (built on first use)
     _block_ok: bool | None = None  # whether the native block stepping is available (numba)
     _diverged_at: float | None = None  # s, time of the step after which MuJoCo reset a bad state
 
@@ -127,8 +127,9 @@ class Physics(dm_mujoco.Physics):
             self._hydro = stack.enter_context(hydro.installed(model_ptr, self._params or DEFAULT))
             self._hydro_stack = stack
             self._state = FishState(model_ptr)
-        self._block = None
+        self._block = self._reader = None
         super()._reload_from_data(data)
+        self.mj_model, self.mj_data = data.model.ptr, data.ptr
 
     def close(self) -> None:
         """Release the hydrodynamics callback for this model (idempotent). Stepping afterwards is bare MuJoCo."""
@@ -173,7 +174,7 @@ class Physics(dm_mujoco.Physics):
         With a hook this is dm_control's own stepping (legacy_step: mj_step2 then
         mj_step1 per step, RK4: mj_step then a final mj_step1), one step at a time,
         with one invalid-state check around the whole call. Where ``substep_plan``
-        knows the hook's rows for these steps, the same steps run in one MuJoCo call
+        knows the hook's rows for these steps, the same steps run in one native call
         instead (:meth:`_block_step`; same result to the bit, no Python per step).
         """
         hook = self.substep_control
@@ -187,13 +188,12 @@ class Physics(dm_mujoco.Physics):
                 return
         self._step_loop(hook, nstep)
 
-    def _step_loop(self, hook, nstep: int, start=None) -> None:
-        """The per-step loop: hook, then one physics step, nstep times; checked from ``start``
-        ((warning counts, time) where the checked block began; default: now)."""
+    def _step_loop(self, hook, nstep: int) -> None:
+        """The per-step loop: hook, then one physics step, nstep times, checked as a whole."""
         m, d = self.model.ptr, self.data.ptr
         dt = m.opt.timestep
         split = self.legacy_step and self.model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4.value
-        with self.check_invalid_state(_start=start):
+        with self.check_invalid_state():
             for _ in range(nstep):
                 hook(self)
                 t = d.time
@@ -204,92 +204,50 @@ class Physics(dm_mujoco.Physics):
             if self.legacy_step and not split:
                 advance(m, d, 0, split=True)  # RK4: the final mj_step1 of legacy_step
 
-    def _block_control(self, nrow: int):
-        """The BlockControl of this model / data (all actuators), or None without numba."""
+    def _stepper(self):
+        """The native.block.BlockStepper of this model / data (all actuators), or None without numba."""
         if self._block_ok is None:
-            from ..native import block as native_control
+            from ..native import block as native_block
 
-            type(self)._block_ok = native_control.available()
+            type(self)._block_ok = native_block.available()
         if not self._block_ok:
             return None
         b = self._block
-        if b is None or b.buf.shape[0] < nrow:
-            from ..native.block import BlockControl
+        if b is None:
+            from ..native.block import BlockStepper
 
             m = self.model.ptr
-            b = self._block = BlockControl(m, self.data.ptr, np.arange(m.nu), max_rows=max(64, nrow))
-            b.snapshot = np.empty(mujoco.mj_stateSize(m, _INTEGRATION))
+            b = self._block = BlockStepper(m, self.data.ptr, np.arange(m.nu))
         return b
 
     def _block_step(self, plan, rows: np.ndarray) -> bool:
-        """Step len(rows) physics steps in one MuJoCo call, ctrl = rows[k] during step k (from C).
+        """Step len(rows) physics steps in one native call, ctrl = rows[k] before step k.
 
-        The same calls as the per-step loop of :meth:`step` (legacy_step: mj_step2 and mj_step1
-        for the first step, then mj_step1 + mj_step2 fused as mj_step, then mj_step1), so the same
-        trajectory to the bit; ``plan.substep_advance`` then does the hook's bookkeeping. False
-        (nothing done) where this path does not apply: RK4 (MuJoCo runs the control callback at
-        its stages), no numba, a Python control callback installed. A MuJoCo warning inside the
-        block rewinds it to its start and the per-step loop runs those steps instead (its report
-        of a divergence: the step, the cause, the state MuJoCo reset). True: done and checked.
+        ``native.block.step_rows`` runs the per-step loop of :meth:`step` itself (legacy_step:
+        ``mj_step2`` then ``mj_step1`` per step; else ``mj_step``), stopping where MuJoCo reset a bad
+        state, so the same trajectory and the same divergence report to the bit;
+        ``plan.substep_advance`` then does the hook's bookkeeping. False (nothing done) where this
+        path does not apply: RK4 (its legacy order ends on an extra ``mj_step1``), no numba, a
+        Python control or passive callback installed. True: done and checked.
         """
-        model = self.model
-        if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4.value:
+        stepper = self._block if self._block is not None else self._stepper()
+        if stepper is None or not stepper.usable():
             return False
-        cb = mujoco.get_mjcb_control()
-        if cb is not None and not isinstance(cb, ctypes._CFuncPtr):
+        if stepper.opt.integrator == _RK4:
             return False
-        n = rows.shape[0]
-        block = self._block_control(n)
-        if block is None:
-            return False
-        m, d = model.ptr, self.data.ptr
-        warnings = d.warning.number
-        before = warnings.copy()
+        d = stepper.data
         t0 = d.time
-        legacy = self.legacy_step
-        self._diverged_at = None
-        first = 0  # sub-steps run before the snapshot
-        snap = block.snapshot
-        with block:
-            block.arm(t0, rows)
-            if legacy:
-                # the first step as the per-step loop: mj_step1 of this state ran at the end of the
-                # previous call (the state may have been edited since); its mj_step1 checks the result
-                d.ctrl[:] = rows[0]
-                advance(m, d, 1, split=True)  # (its mj_step1's control callback writes rows[1])
-                first = 1
-                if d.time <= t0 or (warnings != before).any():
-                    block = None
-            if block is not None:
-                snap_warnings = warnings.copy()
-                mujoco.mj_getState(m, d, snap, _INTEGRATION)
-                t1 = d.time
-                if not legacy:
-                    advance(m, d, n)
-                elif n > 1:
-                    advance(m, d, n - 1, split=True)  # rows[k] written in step k's mj_step1 part
-        if block is None:  # the first step warned: as the per-step loop from here
-            plan.substep_advance(self, 1)
-            if d.time <= t0:  # MuJoCo reset the state: stop, report this step
-                self._check_state(before, t0, t0 + model.ptr.opt.timestep)
-            else:
-                self._step_loop(self.substep_control, n - 1, start=(before, t0))
-            return True
-        if (warnings != snap_warnings).any() or (n > first and d.time <= t1):  # rewind, then per step
-            mujoco.mj_setState(m, d, snap, _INTEGRATION)
-            warnings[:] = snap_warnings
-            if legacy:
-                advance(m, d, 0, split=True)  # mj_step1: this state passed its checks without a warning before
-            if first:
-                plan.substep_advance(self, first)
-            self._step_loop(self.substep_control, n - first, start=(before, t0))
-            return True
-        plan.substep_advance(self, n)
-        self._check_state(before, t0, None)
+        k = stepper.step(rows, split=self.legacy_step)
+        plan.substep_advance(self, abs(k))
+        h = self._hydro
+        if k > 0 and stepper.out[1] == 1.0 and (h is None or h.error is None):
+            return True  # done, and the state passed _check_state's quick test (in the kernel)
+        # k < 0: MuJoCo reset the state in step -k - 1, the last one taken: report that step
+        self._check_state(stepper.warnings, t0, float(stepper.out[0]) + stepper.opt.timestep if k < 0 else None)
         return True
 
     @contextlib.contextmanager
-    def check_invalid_state(self, *, _start=None):
+    def check_invalid_state(self):
         """Raise :class:`DivergenceError` (time and cause) if the block leaves the state invalid.
 
         Invalid: a new MuJoCo warning, a non-finite state, |qvel| > plant.MAX_QVEL, or an
@@ -297,10 +255,7 @@ class Physics(dm_mujoco.Physics):
         Inside ``suppress_physics_errors()`` the message is logged instead of raised.
         """
         d = self.data.ptr
-        if _start is None:
-            before, t0 = np.array(d.warning.number), float(d.time)
-        else:  # a block that began earlier (Physics._block_step handing over to the per-step loop)
-            before, t0 = _start
+        before, t0 = np.array(d.warning.number), float(d.time)
         self._diverged_at = None
         yield
         self._check_state(before, t0, self._diverged_at)
@@ -348,7 +303,21 @@ class Physics(dm_mujoco.Physics):
         """All common read-outs of the current state at once (:class:`Readout`), from precomputed
         indices; the same values as the methods below (which a task may cache per control step)."""
         h = self._hydro
-        return self._state.read(self.data.ptr, h.last[6] if h is not None else 0.0)
+        fin = h.last[6] if h is not None else 0.0
+        reader = self._reader
+        if reader is None:
+            reader = self._reader = self._native_reader()
+        if reader is False:
+            return self._state.read(self.data.ptr, fin)
+        return Readout.from_flat(reader.read(), fin)
+
+    def _native_reader(self):
+        """A native.block.StateReader of this model / data (the compiled FishState.read), or False without numba."""
+        if self._stepper() is None:
+            return False
+        from ..native.block import StateReader
+
+        return StateReader(self.model.ptr, self.data.ptr, self._state.ids)
 
     def position_ned(self) -> np.ndarray:
         """Centre of buoyancy in NED (m), (3,)."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 
+import numpy as np
 
 from ..params import FishParams
 from .base import SUITE, FishTask, make_environment, tolerance
@@ -49,7 +50,7 @@ class Swim(FishTask):
 
     def task_observations(self, physics) -> OrderedDict:
         u = float(self.readout(physics).velocity[0])
-        return OrderedDict(target_speed=[self.target_speed], speed_error=[self.target_speed - u])
+        return OrderedDict(target_speed=np.array([self.target_speed]), speed_error=np.array([self.target_speed - u]))
 
     def get_reward(self, physics) -> float:
         v = self.target_speed

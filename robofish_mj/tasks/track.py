@@ -30,13 +30,15 @@ import numpy as np
 
 from ..control import paths
 from ..params import DEFAULT, FishParams
-from .base import SUITE, FishTask, make_environment, tolerance
+from ..plant import step_times
+from .base import CONTROL_TIMESTEP, SUITE, FishTask, make_environment, tolerance
 from .swim import MAX_SPEED, _noise
 
 __all__ = ["Track", "track", "track_p1", "track_p2", "resolve_path"]
 
 ERROR_BOUND = 0.05  # m, full-reward radius around the reference point
 ERROR_MARGIN = 0.5  # m
+TABLE_STEPS = 256  # control steps one table of path points covers (Track._path_at)
 
 
 def _check_duration(duration) -> float:
@@ -92,7 +94,7 @@ class Track(FishTask):
             raise ValueError(f"path must be a robofish_mj.control.paths.Path or None, got {type(path).__name__}")
         self.random_paths = path is None
         self.duration = float(duration) if path is None else path.duration  # s
-        self._ref_cache = None  # (path, t, path.position(t))
+        self._table = None  # [path, times (K,) s, positions (K, 3) m, velocities (K, 3) m/s, last index, hits]
         super().__init__(**kwargs)
         self.path = path if path is not None else paths.random_path(self.random, duration=self.duration)
 
@@ -100,6 +102,7 @@ class Track(FishTask):
         """A new random path (with ``path=None``), then the common start on its first point."""
         if self.random_paths:
             self.path = paths.random_path(self.random, duration=self.duration)
+        self._table = None
         super().initialize_episode(physics)
 
     def initial_pose(self, physics):
@@ -109,30 +112,59 @@ class Track(FishTask):
 
     def reference(self, physics) -> np.ndarray:
         """path(t) at the physics time (NED, m), (3,)."""
-        return self._position(physics.time()).copy()
+        return self._path_at(physics)[0].copy()
 
-    def _position(self, t: float) -> np.ndarray:
-        """path.position(t), kept for the last (path, t): a control step's reward and observation share it."""
-        c = self._ref_cache
-        if c is None or c[0] is not self.path or c[1] != t:
-            c = self._ref_cache = (self.path, t, np.asarray(self.path.position(t), dtype=float))
-        return c[2]
+    def _path_at(self, physics) -> tuple[np.ndarray, np.ndarray]:
+        """(path.position(t), path.velocity(t)) at the physics time t (NED, m and m/s; read-only views).
+
+        Read from a table of the coming control steps' times up to the path's duration: MuJoCo's
+        own sums of dt (``plant.step_times``), so the same floats d.time will hold, with the path
+        evaluated once for all of them. A time off the table is evaluated alone; a table none of
+        whose later times came up is not rebuilt (the control step is not this task's).
+        """
+        t = physics.mj_data.time
+        tab = self._table
+        if tab is not None and tab[0] is self.path:
+            times, last = tab[1], tab[4]
+            if times[last] == t:  # this control step's reward and observation
+                return tab[2][last], tab[3][last]
+            i = last + 1
+            if not (i < times.size and times[i] == t):
+                i = int(np.searchsorted(times, t))
+            if i < times.size and times[i] == t:
+                tab[4], tab[5] = i, tab[5] + 1
+                return tab[2][i], tab[3][i]
+            if tab[5] == 0:
+                return self.path.position(t), self.path.velocity(t)
+        dt = physics.mj_model.opt.timestep
+        n = max(1, int(round(CONTROL_TIMESTEP / dt)))
+        times = step_times(t, dt, TABLE_STEPS * n)[::n]
+        times = times[times <= max(t, self.path.duration)]  # no time the path is not asked for anyway
+        pos, vel = self.path.position(times), self.path.velocity(times)
+        pos.setflags(write=False)
+        vel.setflags(write=False)
+        self._table = [self.path, times, pos, vel, 0, 0]
+        return pos[0], vel[0]
 
     def path_error(self, physics) -> np.ndarray:
         """reference - position (NED, m), (3,)."""
-        return self._position(physics.time()) - self.readout(physics).position
+        return self._path_at(physics)[0] - self.readout(physics).position
 
     def task_observations(self, physics) -> OrderedDict:
-        t = physics.time()
-        ref = self._position(t).copy()
+        ref, vel = self._path_at(physics)
         r = self.readout(physics)
         err = ref - r.position
         to_body = r.rotation.T  # earth NED -> body (forward, starboard, down)
-        return OrderedDict(reference=ref, path_error=err, path_error_body=to_body @ err,
-                           reference_velocity_body=to_body @ self.path.velocity(t))
+        out = OrderedDict()
+        out["reference"] = ref.copy()
+        out["path_error"] = err
+        out["path_error_body"] = to_body @ err
+        out["reference_velocity_body"] = to_body @ vel
+        return out
 
     def get_reward(self, physics) -> float:
-        e = float(np.linalg.norm(self.path_error(physics)))
+        err = self.path_error(physics)
+        e = math.sqrt(err.dot(err))  # = np.linalg.norm's sum of squares, to the bit
         return tolerance(e, bounds=(0.0, ERROR_BOUND), margin=ERROR_MARGIN, value_at_margin=0.1)
 
 
