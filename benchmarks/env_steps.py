@@ -14,7 +14,9 @@ drifts from one minute to the next, so only ratios within a round count):
 * bare physics: the Python loop after ``env.close()`` (no callback: context only);
 * env + autopilot policy (``--autopilot``): ``tasks.run(env, tasks.autopilot_policy(env))``.
 
-Ratios: env steps/s x n_sub over each physics rate (same simulated time, so = physics wall / env wall).
+Ratios: env steps/s x n_sub over each physics rate (same simulated time, so = physics time / env time),
+by the wall clock and by this thread's CPU clock (``time.thread_time``: without the time this shared
+machine gave to other work).
 
     .venv/bin/python benchmarks/env_steps.py [--task swim] [--seconds 3] [--repeats 9] [--autopilot]
 """
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import math
 import os
 import statistics
 
@@ -30,7 +33,7 @@ import mujoco
 import numpy as np
 
 from robofish_mj import tasks
-from robofish_mj.commands.bench import block_wall, env_load, env_record, env_wall, loop_wall  # robofish bench's
+from robofish_mj.commands.bench import block_time, env_load, env_record, env_time, loop_time  # robofish bench's
 
 def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, autopilot: bool = False) -> dict:
     env = env_load(name, seconds, legacy_step=legacy)
@@ -46,24 +49,27 @@ def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, aut
     same = bool(np.allclose(d.qpos, env.physics.data.ptr.qpos, atol=1e-9))
     rounds = []
     for _ in range(repeats):
-        r = {"env": env_wall(env, nsteps), "loop": loop_wall(m, data0, plan)}
-        r["block"] = block_wall(m, data0, plan, n_sub)
+        r = {"env": env_time(env, nsteps), "loop": loop_time(m, data0, plan)}
+        r["block"] = block_time(m, data0, plan, n_sub)
         if autopilot:
             ap = env_load(name, seconds, legacy_step=legacy)
             try:
                 out = tasks.run(ap, tasks.autopilot_policy(ap))
-                r["autopilot"] = out.wall_time_s * nsteps / (len(out.t) - 1)
+                r["autopilot"] = (out.wall_time_s * nsteps / (len(out.t) - 1), math.nan)
             finally:
                 ap.close()
         rounds.append(r)
     native = bool(env.physics.hydro.native)
     env.close()
-    bare = statistics.median(loop_wall(m, data0, plan) for _ in range(repeats))
-    med = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
-    ratio = {k: statistics.median(r[k] / r["env"] for r in rounds) for k in ("loop", "block")}
+    bare = statistics.median(loop_time(m, data0, plan).wall for _ in range(repeats))
+    med = {k: statistics.median(r[k][0] for r in rounds) for k in rounds[0]}
+    ratio = {k: statistics.median(r[k][0] / r["env"][0] for r in rounds) for k in ("loop", "block")}
+    ratio_cpu = {k: statistics.median(r[k][1] / r["env"][1] for r in rounds) for k in ("loop", "block")}
     return dict(task=name, seconds=seconds, repeats=repeats, n_sub=n_sub, nsteps=nsteps, dt=m.opt.timestep,
                 native=native, legacy_step=legacy, same_trajectory=same, wall=med, bare_wall=bare,
-                ratio_to_loop=ratio["loop"], ratio_to_block=ratio["block"],
+                ratio_to_loop=ratio["loop"], ratio_to_block=ratio["block"], rounds_to_block=[
+                    r["block"][0] / r["env"][0] for r in rounds], cpu_ratio_to_loop=ratio_cpu["loop"],
+                cpu_ratio_to_block=ratio_cpu["block"],
                 load=os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan"))
 
 
@@ -83,7 +89,9 @@ def report(r: dict) -> None:
     for label, wall in rows:
         print(f"{label:32s} {n / wall:12.0f} {n * ns / wall:16.0f} {n * ns * dt / wall:12.1f}")
     print(f"env (fixed action) / physics, median of per-round ratios: {r['ratio_to_loop']:.2f}x the Python-loop "
-          f"physics, {r['ratio_to_block']:.2f}x the native-block physics")
+          f"physics, {r['ratio_to_block']:.2f}x the native-block physics (rounds "
+          f"{min(r['rounds_to_block']):.2f}-{max(r['rounds_to_block']):.2f}x); by the CPU clock "
+          f"{r['cpu_ratio_to_loop']:.2f}x and {r['cpu_ratio_to_block']:.2f}x")
 
 
 def main() -> None:

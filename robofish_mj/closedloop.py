@@ -29,6 +29,7 @@ from .control.filters import BEAT_WINDOW, AttitudeFilter
 from .control.rlc import RLCState
 from .control.speed_map import speed_to_drive
 from .native import loop_kernel as native_loop
+from .native.block import StateReader
 from .params import DEFAULT, FishParams, check_int
 from .plant import CHECK_EVERY, DivergenceError, Plant, check_finite, place
 from .trajectory import Trajectory
@@ -290,8 +291,6 @@ class _CompiledStretch:
     """
 
     def __init__(self, loop: "ClosedLoop", nb: int, record_every: int, acts: list) -> None:
-        import mujoco
-
         self.loop, self.nb, self.record_every = loop, nb, record_every
         m, ids = loop.model, loop.ids
         nl = native_loop
@@ -299,20 +298,20 @@ class _CompiledStretch:
         self.prm = np.zeros(1, dtype=nl.PARAMS)
         p = self.prm[0]  # a view: writes go into the array
         p["time_offset_bytes"], p["qpos_offset"], p["ctrl_offset"] = offs["time"], offs["qpos"], offs["ctrl"]
-        p["xmat_offset"], p["site_xpos_offset"] = offs["xmat"], offs["site_xpos"]
-        p["head"], p["cb_site"], p["objtype"] = ids.head, ids.cb_site, int(mujoco.mjtObj.mjOBJ_SITE)
+        p["site_xpos_offset"] = offs["site_xpos"]
         p["te_site"], p["nq"], p["last_addr"] = ids.fin_te, m.nq, loop.plant.hydro.last.ctypes.data
         p["steps_per_sample"], p["record_every"] = nb, record_every
-        p["ballast_act"], p["ballast_qpos"], p["chain_qpos"] = loop._ballast_ids, ids.ballast_qpos, ids.chain_qpos
+        p["ballast_act"] = loop._ballast_ids
         p["nact"] = len(acts)
         p["acts"][:len(acts)] = acts
         p["dt"], p["split"], p["ramp_time"] = loop._dt, loop.drive.split_args, loop.drive.ramp_time
         self.gains = np.array([[float(x) for x in getattr(loop.config, name).core_args] for name in
                                ("speed", "yaw", "pitch", "roll")])
         self.fns = nl.functions()
+        self.read_cfg = StateReader(m, loop.data, ids).cfg
         self.drive_args = loop.drive.core_args
         # load (or compile) the kernel now, in the set-up: a call with no samples
-        nl.run_samples(m._address, loop.data._address, self.fns, self.prm.copy(), self.gains,
+        nl.run_samples(m._address, loop.data._address, self.fns, self.read_cfg, self.prm.copy(), self.gains,
                        np.zeros((4, 4)), np.zeros((1, 1)), np.zeros((1, 3)), np.zeros(0, nl.SAMPLE),
                        *self.drive_args, np.zeros(0, nl.RECORD))
 
@@ -345,8 +344,8 @@ class _CompiledStretch:
         p["time_offset"], p["yaw_prev"], p["yaw_turns"], p["phase"] = offset, yaw_prev, yaw_turns, loop._phase
         rec = np.zeros((i + nsample * nb) // self.record_every - i // self.record_every, dtype=nl.RECORD)
         t_abs0 = float(d.time)
-        taken = nl.run_samples(loop.model._address, d._address, self.fns, prm, self.gains, rlc, speed_buf,
-                               fbuf, samples, *self.drive_args, rec)
+        taken = nl.run_samples(loop.model._address, d._address, self.fns, self.read_cfg, prm, self.gains, rlc,
+                               speed_buf, fbuf, samples, *self.drive_args, rec)
         if taken == nl.RESET:
             t_bad = t_abs0 + (int(p["step"]) - i) * loop._dt
             check_finite(d, t_bad)

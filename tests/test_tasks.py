@@ -817,3 +817,28 @@ def test_block_step_catches_a_runaway_velocity(monkeypatch):
         finally:
             env.close()
     assert msgs[0] == msgs[1] and "|qvel|" in msgs[0], msgs
+
+
+def test_block_stepper_reads_mujocos_warning_counts():
+    """step_rows copies MuJoCo's warning counts (mjData's mjWarningStat array, found by
+    data_field_offsets) before its steps, and its quick check fails when one of them moves."""
+    from robofish_mj import model as fishmodel
+    from robofish_mj.native import block
+
+    if not block.available():
+        pytest.skip("numba missing")
+    m = fishmodel.load()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    st = block.BlockStepper(m, d, np.arange(m.nu))
+    counts = np.arange(3, 3 + len(d.warning.number), dtype=np.int32) * 7
+    for i, c in enumerate(counts):
+        d.warning[i].number = int(c)
+    rows = np.zeros((3, m.nu))
+    assert st.step(rows, split=False) == 3
+    np.testing.assert_array_equal(st.warnings, counts)
+    assert st.out[1] == 1.0 and d.time == pytest.approx(3 * m.opt.timestep)
+    rows[1, 0] = np.nan  # mjWARN_BADCTRL in step 1: a new warning, the steps go on
+    assert st.step(rows, split=False) == 3
+    assert st.out[1] == 0.0
+    assert (d.warning.number != counts).sum() == 1

@@ -20,7 +20,7 @@ native_compile_s, realtime {mode, sim_s, wall_s, setup_s, factor, factors, facto
 bare_factor, x_bare, x_bare_median (median of each run's ratio to the bare run next to it), physics_factor,
 overhead}, batch {nfish, threads, steps_per_s_1, steps_per_s_n,
 speedup}, env {task, sim_s, n_sub, env_steps_per_s, physics_steps_per_s {loop, block}, ratio {loop,
-block}}, render {ms_per_frame} or {skipped: reason}.
+block} (wall clock), ratio_cpu {loop, block} (CPU clock)}, render {ms_per_frame} or {skipped: reason}.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ import argparse
 import os
 import platform
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -205,32 +206,48 @@ def env_record(env, nsteps: int):
     return data0, np.concatenate(rows)
 
 
-def env_wall(env, nsteps: int) -> float:
-    """Wall seconds of ``nsteps`` ``env.step(ENV_ACTION)`` from a reset."""
+class Clocks(NamedTuple):
+    """Seconds a timed piece of work took: wall (``time.perf_counter``) and this thread's CPU
+    (``time.thread_time``: without the time the shared machine gave to other work)."""
+
+    wall: float
+    cpu: float
+
+
+def _clocks() -> tuple[float, float]:
+    return time.perf_counter(), time.thread_time()
+
+
+def _since(start: tuple[float, float]) -> Clocks:
+    return Clocks(time.perf_counter() - start[0], time.thread_time() - start[1])
+
+
+def env_time(env, nsteps: int) -> Clocks:
+    """Seconds of ``nsteps`` ``env.step(ENV_ACTION)`` from a reset."""
     env.reset()
-    t0 = time.perf_counter()
+    t0 = _clocks()
     for _ in range(nsteps):
         env.step(ENV_ACTION)
-    return time.perf_counter() - t0
+    return _since(t0)
 
 
-def loop_wall(m, data0, plan: np.ndarray) -> float:
-    """Wall seconds of one ``mj_step`` per physics step from a copy of data0, ctrl = plan[i] before step i."""
+def loop_time(m, data0, plan: np.ndarray) -> Clocks:
+    """Seconds of one ``mj_step`` per physics step from a copy of data0, ctrl = plan[i] before step i."""
     import copy
 
     import mujoco
 
     d = copy.copy(data0)
     ctrl = d.ctrl
-    t0 = time.perf_counter()
+    t0 = _clocks()
     for row in plan:
         ctrl[:] = row
         mujoco.mj_step(m, d)
-    return time.perf_counter() - t0
+    return _since(t0)
 
 
-def block_wall(m, data0, plan: np.ndarray, n_sub: int) -> float:
-    """Wall seconds of ``native.block.step_rows`` per control step from a copy of data0: the rows of
+def block_time(m, data0, plan: np.ndarray, n_sub: int) -> Clocks:
+    """Seconds of ``native.block.step_rows`` per control step from a copy of data0: the rows of
     ``n_sub`` physics steps and their ``mj_step`` calls in one native call (no Python per physics step)."""
     import copy
 
@@ -238,10 +255,10 @@ def block_wall(m, data0, plan: np.ndarray, n_sub: int) -> float:
 
     d = copy.copy(data0)
     stepper = BlockStepper(m, d, np.arange(m.nu))
-    t0 = time.perf_counter()
+    t0 = _clocks()
     for k in range(0, plan.shape[0], n_sub):
         stepper.step(plan[k:k + n_sub], split=False)
-    return time.perf_counter() - t0
+    return _since(t0)
 
 
 def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict:
@@ -251,7 +268,8 @@ def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict
     same model, hydrodynamics, initial state and control rows (recorded from the env) for the same
     simulated time, once in a Python loop of ``mj_step`` and once as one ``native.block.step_rows``
     call per control step (``block``: the env's own stepper without the env). Rounds alternate; medians of the per-round ratios env / physics
-    (= physics wall / env wall, the same simulated time).
+    (= physics time / env time, the same simulated time), by the wall clock (``ratio``) and by this
+    thread's CPU clock (``ratio_cpu``).
     """
     import statistics
 
@@ -265,17 +283,18 @@ def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict
         data0, plan = env_record(env, nsteps)
         rounds = []
         for _ in range(max(1, int(repeats))):
-            r = {"env": env_wall(env, nsteps), "loop": loop_wall(m, data0, plan)}
+            r = {"env": env_time(env, nsteps), "loop": loop_time(m, data0, plan)}
             if native.available():
-                r["block"] = block_wall(m, data0, plan, n_sub)
+                r["block"] = block_time(m, data0, plan, n_sub)
             rounds.append(r)
     finally:
         env.close()
-    env_s = statistics.median(r["env"] for r in rounds)
+    env_s = statistics.median(r["env"].wall for r in rounds)
+    kinds = [k for k in rounds[0] if k != "env"]
     out = {"task": task, "sim_s": seconds, "n_sub": n_sub, "env_steps_per_s": nsteps / env_s,
-           "physics_steps_per_s": {k: nsteps * n_sub / statistics.median(r[k] for r in rounds)
-                                   for k in rounds[0] if k != "env"}}
-    out["ratio"] = {k: statistics.median(r[k] / r["env"] for r in rounds) for k in rounds[0] if k != "env"}
+           "physics_steps_per_s": {k: nsteps * n_sub / statistics.median(r[k].wall for r in rounds) for k in kinds}}
+    out["ratio"] = {k: statistics.median(r[k].wall / r["env"].wall for r in rounds) for k in kinds}
+    out["ratio_cpu"] = {k: statistics.median(r[k].cpu / r["env"].cpu for r in rounds) for k in kinds}
     return out
 
 
@@ -350,7 +369,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"batch of {b['nfish']} fish: {b['steps_per_s_1']:.0f} steps/s on 1 thread, "
           f"{b['steps_per_s_n']:.0f} on {b['threads']} ({b['speedup']:.2f}x)")
     e = res["env"]
-    physics = ", ".join(f"{e['ratio'][k]:.2f}x its physics stepped {'per step in Python' if k == 'loop' else 'in blocks'} "
+    physics = ", ".join(f"{e['ratio'][k]:.2f}x ({e['ratio_cpu'][k]:.2f}x by the CPU clock) its physics stepped "
+                        f"{'per step in Python' if k == 'loop' else 'in native blocks'} "
                         f"({e['physics_steps_per_s'][k]:.0f} steps/s)" for k in e["ratio"])
     print(f"dm-control env ({e['task']}, fixed action): {e['env_steps_per_s']:.0f} env steps/s of {e['n_sub']} "
           f"physics steps; {physics}")

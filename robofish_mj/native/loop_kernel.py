@@ -11,7 +11,8 @@ four reaching-law channels, writes the tail and ballast controls and calls
 One source (ARCHITECTURE rule 12): every law is the Python function the
 reference loop calls, compiled here with ``numba.njit``: the cores of
 :mod:`robofish_mj.control.core` (``rlc_core``, ``path_references_core``,
-``ring_push`` / ``ring_mean``, ``unwrap_turns``) and :func:`robofish_mj.model.euler_zyx`.
+``ring_push`` / ``ring_mean``, ``unwrap_turns``), and the read-outs are
+:func:`robofish_mj.native.block.read_state`, which the dm-control tasks read through too.
 The tail drive is :func:`robofish_mj.taildrive.drive_controls_core` on the
 pattern's Fourier coefficients, at the phase integrated step by step from the
 frequency :func:`~robofish_mj.taildrive.split_drive_core` gives the speed command
@@ -36,7 +37,6 @@ import numpy as np
 from .. import taildrive
 from ..control import core
 from ..hydro_core import LAST_SIZE
-from ..model import euler_zyx as _euler_zyx
 from ..plant import step_times
 from . import _ffi
 from ._ffi import available, mujoco_library
@@ -51,10 +51,8 @@ _I, _F = np.int64, np.float64
 # memory the stretch carries on; the rest is constant over a run).
 PARAMS = np.dtype([
     # mjData byte offsets (data_field_offsets)
-    ("time_offset_bytes", _I), ("qpos_offset", _I), ("ctrl_offset", _I), ("xmat_offset", _I),
-    ("site_xpos_offset", _I),
-    # ids: the head body, the centre-of-buoyancy site and its object type (mjOBJ_SITE), the fin's trailing edge
-    ("head", _I), ("cb_site", _I), ("objtype", _I), ("te_site", _I),
+    ("time_offset_bytes", _I), ("qpos_offset", _I), ("ctrl_offset", _I), ("site_xpos_offset", _I),
+    ("te_site", _I),  # the fin's trailing edge (site id)
     ("nq", _I),  # qpos entries recorded
     ("last_addr", _I),  # address of Hydro.last (float64): the fin read-out of the step's forward pass
     ("steps_per_sample", _I), ("record_every", _I),
@@ -62,7 +60,7 @@ PARAMS = np.dtype([
     ("speed_count", _I), ("filter_count", _I),  # ring-buffer counters (read/written)
     ("path_mode", _I), ("lookahead", _I), ("along_track", _I),  # 0/1 flags of the guidance
     ("windows", _I, 3),  # attitude filter windows (roll, pitch, yaw), samples
-    ("ballast_act", _I, 2), ("ballast_qpos", _I, 2), ("chain_qpos", _I, 4),
+    ("ballast_act", _I, 2),
     ("nact", _I), ("acts", _I, MAX_ACTS),  # the tail actuators, in the drive's order
     ("dt", _F),  # physics step (s)
     ("time_offset", _F),  # d.time at the run's t = 0 (s)
@@ -93,7 +91,8 @@ if _ffi.numba is not None:
     import numba
 
     from ._ffi import as_voidptr as _ptr
-    from ._ffi import call_objvel, call_passive, jit_same_source
+    from ._ffi import call_passive, jit_same_source
+    from .block import READ_SIZE, read_state
     from ._ffi import load_i64 as _load
 
     _same = jit_same_source
@@ -107,34 +106,19 @@ if _ffi.numba is not None:
     ring_mean = numba.njit(cache=True)(core.ring_mean)
     unwrap_turns = numba.njit(cache=True)(core.unwrap_turns)
     remainder_2pi = numba.njit(cache=True)(core.remainder_2pi)
-    euler_zyx = numba.njit(cache=True)(_euler_zyx)
     split_drive_core = numba.njit(cache=True)(taildrive.split_drive_core)
     drive_controls_core = numba.njit(cache=True)(taildrive.drive_controls_core)
     ramp_core = numba.njit(cache=True)(taildrive.ramp_core)
 
     @numba.njit(cache=True)
-    def _read_state(m, d, p, fns, vel, rn, out):
-        """out[0:8] = position NED (3), euler NED (3), u, (unused): what FishState reads (NED flips)."""
-        site_xpos = numba.carray(_ptr(_load(d + p.site_xpos_offset) + 24 * p.cb_site), (3,), np.float64)
-        xm = numba.carray(_ptr(_load(d + p.xmat_offset) + 72 * p.head), (3, 3), np.float64)
-        call_objvel(fns[0], m, d, p.objtype, p.cb_site, vel.ctypes.data, 1)
-        f = (1.0, -1.0, -1.0)  # NED_FLIP = diag(1, -1, -1): R_ned = F R F
-        for i in range(3):
-            out[i] = f[i] * site_xpos[i]
-            for j in range(3):
-                rn[i, j] = f[i] * f[j] * xm[i, j]
-        roll, pitch, yaw = euler_zyx(rn)
-        out[3], out[4], out[5] = roll, pitch, yaw
-        out[6] = vel[3]  # body-x velocity at the centre of buoyancy (m/s)
-
-    @numba.njit(cache=True)
-    def run_samples(m, d, fns, prm, gains, rlc, speed_buf, filter_buf, samples, drive_cos, drive_sin,
+    def run_samples(m, d, fns, read_cfg, prm, gains, rlc, speed_buf, filter_buf, samples, drive_cos, drive_sin,
                     bias_gain, rate_gain, rec):
         """Run len(samples) autopilot samples of ``steps_per_sample`` physics steps each; see the module docstring.
 
         Args:
             m, d: mjModel and mjData addresses.
             fns: :func:`functions`.
+            read_cfg: ``native.block.StateReader(model, data, ids).cfg``: what ``read_state`` reads.
             prm: (1,) PARAMS; its read/written fields carry the memory on.
             gains: (4, 11) the speed, yaw, pitch and roll channels' ``rlc_core`` arguments.
             rlc: (4, 4) the channels' (u, e_prev, s, saturated) memory (read/written).
@@ -157,7 +141,7 @@ if _ffi.numba is not None:
         dt, offset = p.dt, p.time_offset
         vel = np.zeros(6)
         rn = np.zeros((3, 3))
-        st = np.zeros(8)
+        st = np.zeros(READ_SIZE)  # read_state: position 0:3, euler 12:15, velocity 15:21, joints 21:25, ballast 25:27
         row3 = np.zeros(3)
         row1 = np.zeros(1)
         refs = np.zeros(4)
@@ -173,17 +157,17 @@ if _ffi.numba is not None:
             if abs(t - s.t) > 1e-9:
                 return LOST_TIME
             # measurement: closedloop.ClosedLoop.measure
-            _read_state(m, d, p, fns, vel, rn, st)
-            yaw_c, p.yaw_turns = unwrap_turns(st[5], p.yaw_prev, p.yaw_turns)
-            p.yaw_prev = st[5]
-            row3[0], row3[1], row3[2] = st[3], st[4], yaw_c
+            read_state(read_cfg, vel, rn, st)
+            yaw_c, p.yaw_turns = unwrap_turns(st[14], p.yaw_prev, p.yaw_turns)
+            p.yaw_prev = st[14]
+            row3[0], row3[1], row3[2] = st[12], st[13], yaw_c
             p.filter_count = ring_push(filter_buf, p.filter_count, row3)
             cnt = p.filter_count
             roll_f = ring_mean(filter_buf, cnt, 0, p.windows[0])
             pitch_f = ring_mean(filter_buf, cnt, 1, p.windows[1])
             yaw_f = remainder_2pi(ring_mean(filter_buf, cnt, 2, p.windows[2]))
             # autopilot sample: Autopilot._sample
-            row1[0] = st[6]
+            row1[0] = st[15]  # surge u at the centre of buoyancy (m/s)
             p.speed_count = ring_push(speed_buf, p.speed_count, row1)
             v_fb = ring_mean(speed_buf, p.speed_count, 0, speed_buf.shape[0])
             if p.path_mode != 0:
@@ -222,22 +206,21 @@ if _ffi.numba is not None:
                 ctrl[p.ballast_act[0]] = rlc[2, 0]
                 ctrl[p.ballast_act[1]] = rlc[3, 0]
                 t_before = time[0]
-                call_passive(fns[1], m, d)  # mj_step(m, d): same void(m, d) signature
+                call_passive(fns[0], m, d)  # mj_step(m, d): same void(m, d) signature
                 taken += 1
                 step += 1
                 if time[0] < t_before + 0.5 * dt:
                     p.step = step
                     return RESET
                 if step % every == 0:
-                    _read_state(m, d, p, fns, vel, rn, st)
+                    read_state(read_cfg, vel, rn, st)
                     r = rec[nrec]
                     r.t = time[0] - offset
                     for i in range(3):
                         r.position[i] = st[i]
-                        r.euler[i] = st[3 + i]
-                    # NED body frame: [u, v, w, p, q, r] = F [linear; angular] of the cb site, F = diag(1, -1, -1)
-                    r.velocity[0], r.velocity[1], r.velocity[2] = vel[3], -vel[4], -vel[5]
-                    r.velocity[3], r.velocity[4], r.velocity[5] = vel[0], -vel[1], -vel[2]
+                        r.euler[i] = st[12 + i]
+                    for i in range(6):
+                        r.velocity[i] = st[15 + i]
                     te = 3 * p.te_site
                     r.tail_tip[0], r.tail_tip[1], r.tail_tip[2] = site_xpos[te], -site_xpos[te + 1], -site_xpos[te + 2]
                     r.fin_thrust = last[6]
@@ -247,9 +230,9 @@ if _ffi.numba is not None:
                         r.command[c] = rlc[c, 0]
                     r.command[1] = b
                     for i in range(2):
-                        r.ballast[i] = qpos[p.ballast_qpos[i]]
+                        r.ballast[i] = st[25 + i]
                     for i in range(4):
-                        r.joint_angles[i] = qpos[p.chain_qpos[i]]
+                        r.joint_angles[i] = st[21 + i]
                     r.drive[0], r.drive[1] = f, a
                     nrec += 1
         p.step = step
@@ -260,15 +243,13 @@ if _ffi.numba is not None:
     _here = Path(__file__).resolve().parent
     _ffi.drop_stale_cache(
         "robofish_native_loop.stamp",
-        [_here / "loop_kernel.py", _here / "_ffi.py", _here.parent / "model.py", _here.parent / "control" / "core.py",
-         _here.parent / "taildrive.py", _here.parent / "hydro_core.py"],
+        [_here / "loop_kernel.py", _here / "_ffi.py", _here / "block.py", _here.parent / "model.py",
+         _here.parent / "control" / "core.py", _here.parent / "taildrive.py", _here.parent / "hydro_core.py"],
         [wrap_scalar, tangent_core, pursuit_core, path_references_core, rlc_core, ring_push, ring_mean, unwrap_turns,
-         remainder_2pi, turn_with_feedforward, euler_zyx, split_drive_core, drive_controls_core, ramp_core, _read_state, run_samples],
+         remainder_2pi, turn_with_feedforward, split_drive_core, drive_controls_core, ramp_core, run_samples],
     )
 
 
 def functions() -> np.ndarray:
-    """[mj_objectVelocity, mj_step] addresses (int64), as run_samples takes them."""
-    lib = mujoco_library()
-    return np.array([ctypes.cast(lib.mj_objectVelocity, ctypes.c_void_p).value,
-                     ctypes.cast(lib.mj_step, ctypes.c_void_p).value], dtype=np.int64)
+    """[mj_step's address] (int64), as run_samples takes it."""
+    return np.array([ctypes.cast(mujoco_library().mj_step, ctypes.c_void_p).value], dtype=np.int64)
