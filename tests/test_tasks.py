@@ -556,7 +556,7 @@ def test_random_path_seeding_and_validation():
 
 
 # --- the fast control step: the n physics steps in one native call --------------------------
-def _episode(name, legacy, monkeypatch, *, fast, steps=25, inject=None):
+def _episode(name, legacy, monkeypatch, *, fast, steps=25, inject=None, integrator=None):
     """Observations, rewards, the drive's phase / sub-step count and the state of a short episode."""
     from robofish_mj.tasks.physics import Physics
 
@@ -572,6 +572,8 @@ def _episode(name, legacy, monkeypatch, *, fast, steps=25, inject=None):
     counted.__wrapped__ = orig
     monkeypatch.setattr(Physics, "_block_step", counted)
     env = tasks.load(name, task_kwargs(name), {"time_limit": 1.0, "legacy_step": legacy})
+    if integrator is not None:
+        env.physics.model.opt.integrator = integrator
     try:
         obs, rew, phases = [env.reset().observation], [], []
         for k, a in enumerate(random_actions(env, steps)):
@@ -612,6 +614,26 @@ def test_block_step_equals_per_substep_path(name, legacy, monkeypatch):
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("legacy", [True, False])
+def test_block_step_with_rk4(legacy, monkeypatch):
+    """RK4: the one-call step in mj_step order gives the per-step path's results to the bit; in
+    legacy_step order (one more mj_step1 at the end) the per-step loop runs."""
+    from robofish_mj.native import block
+
+    if not block.available():
+        pytest.skip("numba missing")
+    rk4 = mujoco.mjtIntegrator.mjINT_RK4
+    fast = _episode("heading", legacy, monkeypatch, fast=True, steps=8, integrator=rk4)
+    slow_ = _episode("heading", legacy, monkeypatch, fast=False, steps=8, integrator=rk4)
+    assert all(fast[4]) != legacy and not any(fast[4]) == legacy
+    for a, b in zip(fast[0], slow_[0]):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert fast[1] == slow_[1] and fast[2] == slow_[2]
+    for a, b in zip(fast[3], slow_[3]):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_block_step_equals_direct_mujoco_stepping():
     """The env's control steps == mj_step of the planned controls from the same start (the trajectory
     of the recorded rows), and the phase advances by 2 pi f dt per physics step."""
@@ -642,11 +664,12 @@ def _full_state(m, d):
     return s
 
 
-def test_block_step_divergence_is_reported_as_per_step(monkeypatch):
+@pytest.mark.parametrize("legacy", [True, False])
+def test_block_step_divergence_is_reported_as_per_step(legacy, monkeypatch):
     """A state MuJoCo resets inside the one-call step ends it there, as the per-step path: the same
     DivergenceError (time and cause) and drive phase."""
-    fast = _episode("swim", True, monkeypatch, fast=True, steps=6, inject=True)
-    slow_ = _episode("swim", True, monkeypatch, fast=False, steps=6, inject=True)
+    fast = _episode("swim", legacy, monkeypatch, fast=True, steps=6, inject=True)
+    slow_ = _episode("swim", legacy, monkeypatch, fast=False, steps=6, inject=True)
     assert fast[:3] == slow_[:3]
     assert fast[0].startswith("simulation diverged at t = 0.05") and "mjWARN_BADQPOS" in fast[0]
     assert fast[3][-1] is True  # the block path took the diverging control step itself
@@ -755,46 +778,94 @@ def test_native_readout_equals_fishstate_read():
         env.close()
 
 
-@pytest.mark.parametrize("n_sub", [None, 5])
-def test_track_path_table_equals_path(n_sub):
+@pytest.mark.parametrize("n_sub, time_limit", [(None, 3.0), (5, 0.6)])
+def test_track_path_table_equals_path(n_sub, time_limit):
     """The track task's reference and reference velocity (read from its table of control-step times)
-    equal the path evaluated at d.time, with its own control step and with another one (n_sub_steps 5:
-    the table misses and the path is evaluated alone)."""
-    kw = {"time_limit": 0.6, **({"n_sub_steps": n_sub} if n_sub else {})}
+    equal the path evaluated at d.time: with its own control step over more than one table (256
+    control steps), and with another one (n_sub_steps 5: the table misses and the path is evaluated
+    alone). The table's times are MuJoCo's d.time to the bit."""
+    kw = {"time_limit": time_limit, **({"n_sub_steps": n_sub} if n_sub else {})}
     env = tasks.load("track_p2", {"random": 0}, kw)
     try:
         env.reset()
         ph, path = env.physics, env.task.path
-        for a in random_actions(env, 40, seed=2):
+        builds, hits = [], 0
+        for a in random_actions(env, int(round(time_limit / env.control_timestep())), seed=2):
             o = env.step(a).observation
             t = ph.data.time
             np.testing.assert_allclose(o["reference"], path.position(t), rtol=0, atol=1e-15)
             to_body = ph.readout().rotation.T
             np.testing.assert_allclose(o["reference_velocity_body"], to_body @ path.velocity(t), rtol=0, atol=1e-15)
-        table = env.task._table
-        assert (table[5] > 0) == (n_sub is None)  # its own control step hits the table; another one does not
+            table = env.task._table
+            if not builds or builds[-1] is not table:
+                builds.append(table)
+            hits += table[1][table[4]] == t  # read from the table, at d.time exactly
+        steps = int(round(time_limit / env.control_timestep()))
+        # its own control step: every step from the table, a second table after 256; n_sub 5: every
+        # second step lands on the table's times (10 physics steps apart), the others are read alone
+        assert hits == (steps if n_sub is None else steps // 2)
+        assert len(builds) == (2 if n_sub is None else 1)
     finally:
         env.close()
 
 
-def test_block_step_refuses_a_python_control_callback():
-    """A Python control callback (the bindings' errors need their own calls) sends the control step to
-    the per-step loop; the callback runs at every physics step, as in mj_step."""
+def test_track_path_table_stops_at_the_path_duration():
+    """The table holds no time past the path's duration (a user path need not be defined there), and a
+    time limit past it still gets the path evaluated at d.time."""
+    def f(t):
+        t = np.asarray(t, dtype=float)
+        if np.any(t > 0.3 + 1e-3):  # (its velocity is a central difference a few us beyond)
+            raise ValueError("asked past the path's end")
+        return np.stack([0.3 * t, 0.0 * t, 0.0 * t], axis=-1)
+
+    env = tasks.load("track", {"random": 0, "path": f, "duration": 0.3}, {"time_limit": 0.3})
+    try:
+        env.reset()
+        for _ in range(30):
+            o = env.step(np.array([1.0, 0.0, 0.0, 0.0])).observation
+            np.testing.assert_allclose(o["reference"], f(env.physics.data.time), rtol=0, atol=1e-15)
+            times = env.task._table[1]
+            assert times.max() <= max(0.3, times[0])  # nothing past the end but the time asked for
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("which", ["control", "passive"])
+def test_block_step_refuses_a_python_callback(which, monkeypatch):
+    """A control or passive callback through the bindings' Python trampoline (its errors need the
+    bindings' own calls) sends the control step to the per-step loop; a ctypes one does not."""
+    import ctypes
+
+    from robofish_mj.tasks.physics import Physics
+
+    loops = []
+    orig = Physics._step_loop
+
+    def counted(self, hook, nstep):
+        loops.append(nstep)
+        return orig(self, hook, nstep)
+
+    monkeypatch.setattr(Physics, "_step_loop", counted)
+    setter, getter = getattr(mujoco, f"set_mjcb_{which}"), getattr(mujoco, f"get_mjcb_{which}")
     env = tasks.load("swim", task_kwargs("swim"), {"time_limit": 1.0})
+    keep = getter()
     calls = []
     try:
         env.reset()
         env.step(np.array([1.0, 0.0, 0.0, 0.0]))
-        mujoco.set_mjcb_control(lambda m, d: calls.append(d.time))
-        stepper = env.physics._block
-        assert stepper is None or not stepper.usable()
+        native = env.physics._block is not None
+        assert not loops
+        setter(lambda m, d: calls.append(d.time))
         env.step(np.array([1.0, 0.0, 0.0, 0.0]))
-        assert len(calls) == 10
+        assert loops == [10] and len(calls) >= 10
+        cfunc = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(lambda m, d: None)
+        if which == "control":  # a ctypes control callback: the one-call step again
+            setter(cfunc)
+            env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+            assert loops == ([10] if native else [10, 10])
     finally:
-        mujoco.set_mjcb_control(None)
+        setter(keep)
         env.close()
-    if stepper is not None:
-        assert stepper.usable()
 
 
 def test_block_step_catches_a_runaway_velocity(monkeypatch):
@@ -842,3 +913,43 @@ def test_block_stepper_reads_mujocos_warning_counts():
     assert st.step(rows, split=False) == 3
     assert st.out[1] == 0.0
     assert (d.warning.number != counts).sum() == 1
+
+
+def test_plan_follows_a_timestep_changed_mid_episode():
+    """A time step changed between control steps is planned with: the phase advances by 2 pi f dt per
+    physics step at the new dt (dm_control keeps its 10 physics steps per action)."""
+    env = tasks.load("swim", task_kwargs("swim"), {"time_limit": 1.0})
+    try:
+        env.reset()
+        for _ in range(3):
+            env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+        env.physics.model.opt.timestep = 0.0005
+        phase0 = env.task._phase
+        env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+        assert env.task._phase == pytest.approx(phase0 + 10 * env.task._omega * 0.0005, abs=1e-12)
+        assert env.task._plan.shape[0] == 20  # rows for 0.01 s at the new dt
+    finally:
+        env.close()
+
+
+def test_block_step_needs_arena_headroom():
+    """Where MuJoCo's arena has been more than half used (an overflow would be a MuJoCo error, which
+    ends the process outside the bindings), the control step runs through the bindings instead."""
+    env = tasks.load("swim", task_kwargs("swim"), {"time_limit": 1.0})
+    try:
+        env.reset()
+        env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+        stepper = env.physics._block
+        if stepper is None:
+            pytest.skip("numba missing")
+        d = env.physics.data.ptr
+        assert stepper.usable()
+        d.maxuse_arena = d.narena // 2 + 1
+        assert not stepper.usable()
+        t0 = d.time
+        env.step(np.array([1.0, 0.0, 0.0, 0.0]))  # the per-step loop, the same 10 steps
+        assert d.time == pytest.approx(t0 + 0.01)
+        d.maxuse_arena = 0
+        assert stepper.usable()
+    finally:
+        env.close()

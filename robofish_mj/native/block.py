@@ -10,9 +10,12 @@ called through libmujoco's addresses, stopping after a step in which MuJoCo rese
 loop, so the same trajectory to the bit (``tests/test_tasks.py`` checks it), with no Python per
 physics step and no control callback to install.
 
-It runs without the GIL. MuJoCo's own errors (``mju_error``) are not turned into Python exceptions
-on this path (the bindings do that only around their own calls): use it with native callbacks only
-(:meth:`BlockStepper.usable`).
+It runs without the GIL. It calls MuJoCo outside the bindings, which turn MuJoCo's own errors
+(``mju_error``, e.g. "mj_stackAlloc: out of memory") into Python exceptions only around their own
+calls: here such an error ends the process. :meth:`BlockStepper.usable` says where it may run: no
+callback installed through the bindings' Python trampoline (ctypes and numba callbacks are fine;
+ctypes takes the GIL back for a Python one), and MuJoCo's arena less than half used so far (its
+overflow is the error a step can meet). Elsewhere the caller steps through the bindings.
 """
 
 from __future__ import annotations
@@ -178,14 +181,18 @@ class BlockStepper:
         self.out = np.zeros(2)  # [d.time before the last step taken (s), 1.0 if the quick check passed]
         self.warnings = np.zeros(len(data.warning.number), dtype=np.int32)  # warning counts before the last call
         self._max_qvel = float(MAX_QVEL)
+        self._arena_half = data.narena // 2  # bytes
         if BlockStepper._words is None:
             BlockStepper._words = _callback_words()
 
     def usable(self) -> bool:
-        """True where no Python control or passive callback is installed (those need the bindings' error
-        handling). The full check runs when the installed callbacks' addresses change."""
+        """True where :meth:`step` may run: no control or passive callback installed through the
+        bindings' Python trampoline (it needs their error handling) and MuJoCo's arena at most half used
+        so far (``maxuse_arena``). The callbacks are checked in full when their addresses change."""
         import mujoco
 
+        if self.data.maxuse_arena > self._arena_half:
+            return False
         control, passive = self._words
         key = (control.value, passive.value)
         if key == _CALLBACKS_SEEN[0]:

@@ -321,9 +321,9 @@ class FishTask(base.Task):
         self._command = a
         d = physics.mj_data
         cols = self._plan_cols
-        if cols is None or cols[0] is not d:  # set up once an episode (dt read then, as dm_control's n_sub_steps)
+        if cols is None or cols[0] is not d or cols[10].timestep != cols[7][0]:  # new data, or dt changed
             cols = self._plan_cols = self._plan_setup(physics)
-        _, ctrl, tail, ballast, full, n, drive, consts, packed, pcols = cols
+        _, ctrl, tail, ballast, full, n, drive, consts, packed, pcols, _ = cols
         plan = np.empty((n, ctrl.shape[0])) if full else np.repeat(ctrl[None, :], n, axis=0)  # full: no held rows
         if _plan_native is not None and self.native_plan:
             self._phases = phases = np.empty(n)
@@ -341,7 +341,8 @@ class FishTask(base.Task):
     def _plan_setup(self, physics) -> tuple:
         """What planning needs besides the command: (the MjData, its ctrl, the tail actuator ids, the
         ballast ids, whether they cover every actuator, steps per control step, the TailDrive,
-        [dt, ramp time, TailDrive.split_args], and the drive and the columns as _plan_kernel takes them)."""
+        [dt, ramp time, TailDrive.split_args], the drive and the columns as _plan_kernel takes them, and
+        the model's options (a view: a later change of dt shows))."""
         d, m = physics.mj_data, physics.mj_model
         tail = np.array(self._servo_ids + self._motor_ids, dtype=np.int64)
         ballast = np.array(self._ballast_ids, dtype=np.int64)
@@ -352,7 +353,7 @@ class FishTask(base.Task):
         packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
         pcols = np.concatenate([[drive.cos.shape[0], tail.size], tail, ballast]).astype(np.int64)
         return (d, d.ctrl, tail, ballast, full, max(1, int(round(CONTROL_TIMESTEP / dt))), drive, consts, packed,
-                pcols)
+                pcols, m.opt)
 
     def _tail_drive(self, physics):
         """tail_drive(physics.params, GAIT), remembered for this params object."""

@@ -227,17 +227,19 @@ class Physics(dm_mujoco.Physics):
         ``mj_step2`` then ``mj_step1`` per step; else ``mj_step``), stopping where MuJoCo reset a bad
         state, so the same trajectory and the same divergence report to the bit;
         ``plan.substep_advance`` then does the hook's bookkeeping. False (nothing done) where this
-        path does not apply: RK4 (its legacy order ends on an extra ``mj_step1``), no numba, a
-        Python control or passive callback installed. True: done and checked.
+        path does not apply: RK4 in legacy_step order (it ends on one more ``mj_step1``, which the
+        check covers), no numba, or where ``BlockStepper.usable`` says no (a callback through the
+        bindings' Python trampoline, or MuJoCo's arena over half used). True: done and checked.
         """
         stepper = self._block if self._block is not None else self._stepper()
         if stepper is None or not stepper.usable():
             return False
-        if stepper.opt.integrator == _RK4:
+        legacy = self.legacy_step
+        if legacy and stepper.opt.integrator == _RK4:
             return False
         d = stepper.data
         t0 = d.time
-        k = stepper.step(rows, split=self.legacy_step)
+        k = stepper.step(rows, split=legacy)
         plan.substep_advance(self, abs(k))
         h = self._hydro
         if k > 0 and stepper.out[1] == 1.0 and (h is None or h.error is None):

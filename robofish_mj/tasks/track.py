@@ -94,7 +94,8 @@ class Track(FishTask):
             raise ValueError(f"path must be a robofish_mj.control.paths.Path or None, got {type(path).__name__}")
         self.random_paths = path is None
         self.duration = float(duration) if path is None else path.duration  # s
-        self._table = None  # [path, times (K,) s, positions (K, 3) m, velocities (K, 3) m/s, last index, hits]
+        self._table = None  # [path, times (K,) s, positions (K, 3) m, velocities (K, 3) m/s, last index read]
+        self._memo = None  # (path, t, position, velocity) of the last time evaluated off the table
         super().__init__(**kwargs)
         self.path = path if path is not None else paths.random_path(self.random, duration=self.duration)
 
@@ -115,27 +116,26 @@ class Track(FishTask):
         return self._path_at(physics)[0].copy()
 
     def _path_at(self, physics) -> tuple[np.ndarray, np.ndarray]:
-        """(path.position(t), path.velocity(t)) at the physics time t (NED, m and m/s; read-only views).
+        """(path.position(t), path.velocity(t)) at the physics time t (NED, m and m/s; read-only).
 
         Read from a table of the coming control steps' times up to the path's duration: MuJoCo's
         own sums of dt (``plant.step_times``), so the same floats d.time will hold, with the path
-        evaluated once for all of them. A time off the table is evaluated alone; a table none of
-        whose later times came up is not rebuilt (the control step is not this task's).
+        evaluated once for all of them (equal to evaluating it at each time to round-off). A time
+        inside the table's span but not on it (another control step) is evaluated alone, once per
+        time; a time outside the span starts a new table there.
         """
         t = physics.mj_data.time
         tab = self._table
-        if tab is not None and tab[0] is self.path:
+        if tab is not None and tab[0] is self.path and tab[1][0] <= t <= tab[1][-1]:
             times, last = tab[1], tab[4]
-            if times[last] == t:  # this control step's reward and observation
-                return tab[2][last], tab[3][last]
-            i = last + 1
-            if not (i < times.size and times[i] == t):
-                i = int(np.searchsorted(times, t))
-            if i < times.size and times[i] == t:
-                tab[4], tab[5] = i, tab[5] + 1
-                return tab[2][i], tab[3][i]
-            if tab[5] == 0:
-                return self.path.position(t), self.path.velocity(t)
+            if times[last] != t:  # not this control step's second read (reward, then observation)
+                i = last + 1
+                if not (i < times.size and times[i] == t):
+                    i = int(np.searchsorted(times, t))
+                if not (i < times.size and times[i] == t):
+                    return self._path_alone(t)
+                tab[4] = last = i
+            return tab[2][last], tab[3][last]
         dt = physics.mj_model.opt.timestep
         n = max(1, int(round(CONTROL_TIMESTEP / dt)))
         times = step_times(t, dt, TABLE_STEPS * n)[::n]
@@ -143,8 +143,18 @@ class Track(FishTask):
         pos, vel = self.path.position(times), self.path.velocity(times)
         pos.setflags(write=False)
         vel.setflags(write=False)
-        self._table = [self.path, times, pos, vel, 0, 0]
+        self._table = [self.path, times, pos, vel, 0]
         return pos[0], vel[0]
+
+    def _path_alone(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(path.position(t), path.velocity(t)), read-only, kept for the last t."""
+        memo = self._memo
+        if memo is None or memo[0] is not self.path or memo[1] != t:
+            pos, vel = self.path.position(t), self.path.velocity(t)
+            pos.setflags(write=False)
+            vel.setflags(write=False)
+            memo = self._memo = (self.path, t, pos, vel)
+        return memo[2], memo[3]
 
     def path_error(self, physics) -> np.ndarray:
         """reference - position (NED, m), (3,)."""
