@@ -14,7 +14,7 @@ It runs without the GIL. It calls MuJoCo outside the bindings, which turn MuJoCo
 (``mju_error``, e.g. "mj_stackAlloc: out of memory") into Python exceptions only around their own
 calls: here such an error ends the process. :meth:`BlockStepper.usable` says where it may run: no
 callback installed through the bindings' Python trampoline (ctypes and numba callbacks are fine;
-ctypes takes the GIL back for a Python one), and MuJoCo's arena less than half used so far (its
+ctypes takes the GIL back for a Python one), and MuJoCo's arena at most half used so far (its
 overflow is the error a step can meet). Elsewhere the caller steps through the bindings.
 """
 
