@@ -29,7 +29,7 @@ from .control.filters import BEAT_WINDOW, AttitudeFilter
 from .control.rlc import RLCState
 from .control.speed_map import speed_to_drive
 from .native import loop_kernel as native_loop
-from .native.block import StateReader
+from .native.block import StateReader, arena_headroom
 from .params import DEFAULT, FishParams, check_int
 from .plant import CHECK_EVERY, DivergenceError, Plant, check_finite, place
 from .trajectory import Trajectory
@@ -197,7 +197,8 @@ class ClosedLoop:
             i = 0
             while i < nstep:
                 t = d.time - self._t_offset
-                if compiled is not None and t >= self._next_sample - 1e-9:
+                # (the compiled loop steps MuJoCo outside the bindings: only while an arena overflow cannot come)
+                if compiled is not None and t >= self._next_sample - 1e-9 and arena_headroom(d):
                     # whole samples up to the plant's next full check or the run's end
                     nsample = min(nstep - i, plant.steps_to_check) // nb
                     if nsample > 0:

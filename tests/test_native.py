@@ -205,6 +205,30 @@ def test_compiled_loop_equals_the_per_step_loop(path_name):
     assert mujoco.get_mjcb_control() is None
 
 
+def test_compiled_loop_steps_through_the_bindings_without_arena_headroom(monkeypatch):
+    """Once MuJoCo's arena has been over half used (an overflow outside the bindings would end the
+    process), the closed loop runs its samples per step in Python: the same run, no stretch after."""
+    from robofish_mj import closedloop
+    from robofish_mj.control.paths import get_path
+
+    calls = []
+    orig = closedloop._CompiledStretch.run
+
+    def counted(self, i, nsample):
+        calls.append(i)
+        return orig(self, i, nsample)
+
+    monkeypatch.setattr(closedloop._CompiledStretch, "run", counted)
+    ref = _tracking_loop(get_path("p2")).run(2.5, native=False)
+    loop = _tracking_loop(get_path("p2"))
+
+    def progress(t):  # called at each full check, every plant.CHECK_EVERY steps (1 s)
+        loop.data.maxuse_arena = loop.data.narena  # as if the arena had filled up
+    out = loop.run(2.5, progress=progress)
+    assert calls == [0]  # the first stretch (to the first check) only
+    _assert_same_run(out, ref)
+
+
 def test_compiled_loop_set_points_and_continuation():
     """Set-point mode (callable stairs) in the compiled loop, then per-step Python steps after it:
     the same as the Python loop throughout (the memory is handed back between the two)."""

@@ -28,7 +28,7 @@ import numpy as np
 from . import _ffi
 from ._ffi import available, data_field_offsets, mujoco_library
 
-__all__ = ["BlockStepper", "StateReader", "available", "step_rows", "read_state", "READ_SIZE"]
+__all__ = ["BlockStepper", "StateReader", "available", "arena_headroom", "step_rows", "read_state", "READ_SIZE"]
 
 READ_SIZE = 27  # entries of read_state's output
 
@@ -149,6 +149,12 @@ def functions() -> np.ndarray:
 _CALLBACKS_SEEN: list = [None]  # the (mjcb_control, mjcb_passive) addresses last found native
 
 
+def arena_headroom(data) -> bool:
+    """True while MuJoCo's arena has been at most half used (``maxuse_arena``): the condition for
+    stepping ``data`` outside the bindings, where an arena overflow (``mju_error``) ends the process."""
+    return data.maxuse_arena <= data.narena // 2
+
+
 def _callback_words():
     """ctypes views of libmujoco's mjcb_control and mjcb_passive (the installed callbacks' addresses)."""
     lib = mujoco_library()
@@ -181,7 +187,6 @@ class BlockStepper:
         self.out = np.zeros(2)  # [d.time before the last step taken (s), 1.0 if the quick check passed]
         self.warnings = np.zeros(len(data.warning.number), dtype=np.int32)  # warning counts before the last call
         self._max_qvel = float(MAX_QVEL)
-        self._arena_half = data.narena // 2  # bytes
         if BlockStepper._words is None:
             BlockStepper._words = _callback_words()
 
@@ -191,7 +196,7 @@ class BlockStepper:
         so far (``maxuse_arena``). The callbacks are checked in full when their addresses change."""
         import mujoco
 
-        if self.data.maxuse_arena > self._arena_half:
+        if not arena_headroom(self.data):
             return False
         control, passive = self._words
         key = (control.value, passive.value)
