@@ -29,7 +29,7 @@ from .control.filters import BEAT_WINDOW, AttitudeFilter
 from .control.rlc import RLCState
 from .control.speed_map import speed_to_drive
 from .native import loop_kernel as native_loop
-from .native.block import StateReader, arena_headroom
+from .native.block import StateReader, arena_headroom, functions as native_functions
 from .params import DEFAULT, FishParams, check_int
 from .plant import CHECK_EVERY, DivergenceError, Plant, check_finite, place
 from .trajectory import Trajectory
@@ -308,7 +308,7 @@ class _CompiledStretch:
         p["dt"], p["split"], p["ramp_time"] = loop._dt, loop.drive.split_args, loop.drive.ramp_time
         self.gains = np.array([[float(x) for x in getattr(loop.config, name).core_args] for name in
                                ("speed", "yaw", "pitch", "roll")])
-        self.fns = nl.functions()
+        self.fns = native_functions()  # mj_step first, as run_samples calls it
         self.read_cfg = StateReader(m, loop.data, ids).cfg
         self.drive_args = loop.drive.core_args
         # load (or compile) the kernel now, in the set-up: a call with no samples

@@ -29,7 +29,6 @@ The kernel's inputs and outputs are NumPy structured arrays, read and written by
 
 from __future__ import annotations
 
-import ctypes
 from pathlib import Path
 
 import numpy as np
@@ -39,9 +38,9 @@ from ..control import core
 from ..hydro_core import LAST_SIZE
 from ..plant import step_times
 from . import _ffi
-from ._ffi import available, mujoco_library
+from ._ffi import available
 
-__all__ = ["available", "run_samples", "step_times", "functions", "PARAMS", "SAMPLE", "RECORD", "MAX_ACTS", "MAX_NQ",
+__all__ = ["available", "run_samples", "step_times", "PARAMS", "SAMPLE", "RECORD", "MAX_ACTS", "MAX_NQ",
            "LOST_TIME", "RESET"]
 
 MAX_ACTS = 8  # tail actuators the kernel drives
@@ -117,7 +116,7 @@ if _ffi.numba is not None:
 
         Args:
             m, d: mjModel and mjData addresses.
-            fns: :func:`functions`.
+            fns: ``native.block.functions()``: libmujoco addresses, mj_step first.
             read_cfg: ``native.block.StateReader(model, data, ids).cfg``: what ``read_state`` reads.
             prm: (1,) PARAMS; its read/written fields carry the memory on.
             gains: (4, 11) the speed, yaw, pitch and roll channels' ``rlc_core`` arguments.
@@ -249,7 +248,3 @@ if _ffi.numba is not None:
          remainder_2pi, turn_with_feedforward, split_drive_core, drive_controls_core, ramp_core, run_samples],
     )
 
-
-def functions() -> np.ndarray:
-    """[mj_step's address] (int64), as run_samples takes it."""
-    return np.array([ctypes.cast(mujoco_library().mj_step, ctypes.c_void_p).value], dtype=np.int64)

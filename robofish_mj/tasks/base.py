@@ -52,6 +52,7 @@ import inspect
 import math
 from collections import OrderedDict
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from dm_control.rl import control
@@ -151,6 +152,27 @@ if _native.numba is not None:
     _plan_native = _plan_kernel
 
 
+def substeps(dt: float) -> int:
+    """Physics steps of dt (s) in one control step of CONTROL_TIMESTEP (the nearest whole number, >= 1)."""
+    return max(1, int(round(CONTROL_TIMESTEP / dt)))
+
+
+class _PlanSetup(NamedTuple):
+    """What planning a control step needs besides the command (FishTask._plan_setup), for one MjData."""
+
+    data: object  # the MjData it was set up for
+    ctrl: np.ndarray  # its ctrl
+    tail: np.ndarray  # tail actuator ids (servos, then motors)
+    ballast: np.ndarray  # ballast actuator ids
+    full: bool  # whether tail and ballast cover every actuator (no held rows to copy)
+    nstep: int  # physics steps per control step
+    drive: object  # the TailDrive
+    consts: np.ndarray  # [dt (s), ramp time (s), TailDrive.split_args], as _plan_kernel takes them
+    packed: np.ndarray  # the drive's cos, sin, bias_gain, rate_gain stacked, as _plan_kernel takes them
+    cols: np.ndarray  # [nh, ntail, tail ids, ballast ids], as _plan_kernel takes them
+    opt: object  # the model's options (a view: a later change of dt shows)
+
+
 def _ramped_controls(drive, phases: np.ndarray, omega: float, amp: float, bias: float) -> np.ndarray:
     """``drive.controls(phases, omega, t, amp, bias)`` where the start-up ramp is over (s = 1, s' = 0).
 
@@ -227,7 +249,7 @@ class FishTask(base.Task):
         self._spec = None
         self._readout = None  # physics.readout() of the state after the current control step (see after_step)
         self._drive_cache = None  # (params, TailDrive): tail_drive's lru_cache hashes the whole FishParams
-        self._plan_cols = None  # what planning needs besides the command (_plan_setup)
+        self._plan_cols = None  # _PlanSetup: what planning needs besides the command
         self.initial_position = np.zeros(3)  # NED m, after noise (set each episode)
         self.initial_yaw = 0.0
 
@@ -320,10 +342,10 @@ class FishTask(base.Task):
         """
         self._command = a
         d = physics.mj_data
-        cols = self._plan_cols
-        if cols is None or cols[0] is not d or cols[10].timestep != cols[7][0]:  # new data, or dt changed
-            cols = self._plan_cols = self._plan_setup(physics)
-        _, ctrl, tail, ballast, full, n, drive, consts, packed, pcols, _ = cols
+        setup = self._plan_cols
+        if setup is None or setup.data is not d or setup.opt.timestep != setup.consts[0]:  # new data, or dt changed
+            setup = self._plan_cols = self._plan_setup(physics)
+        _, ctrl, tail, ballast, full, n, drive, consts, packed, pcols, _ = setup
         plan = np.empty((n, ctrl.shape[0])) if full else np.repeat(ctrl[None, :], n, axis=0)  # full: no held rows
         if _plan_native is not None and self.native_plan:
             self._phases = phases = np.empty(n)
@@ -338,11 +360,8 @@ class FishTask(base.Task):
             ctrl[ballast] = a[2:4]
         self._plan, self._sub = plan, 0
 
-    def _plan_setup(self, physics) -> tuple:
-        """What planning needs besides the command: (the MjData, its ctrl, the tail actuator ids, the
-        ballast ids, whether they cover every actuator, steps per control step, the TailDrive,
-        [dt, ramp time, TailDrive.split_args], the drive and the columns as _plan_kernel takes them, and
-        the model's options (a view: a later change of dt shows))."""
+    def _plan_setup(self, physics) -> _PlanSetup:
+        """What planning needs besides the command, for this physics' MjData and time step."""
         d, m = physics.mj_data, physics.mj_model
         tail = np.array(self._servo_ids + self._motor_ids, dtype=np.int64)
         ballast = np.array(self._ballast_ids, dtype=np.int64)
@@ -351,9 +370,8 @@ class FishTask(base.Task):
         drive = self._tail_drive(physics)
         consts = np.array([dt, drive.ramp_time, *drive.split_args])
         packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
-        pcols = np.concatenate([[drive.cos.shape[0], tail.size], tail, ballast]).astype(np.int64)
-        return (d, d.ctrl, tail, ballast, full, max(1, int(round(CONTROL_TIMESTEP / dt))), drive, consts, packed,
-                pcols, m.opt)
+        cols = np.concatenate([[drive.cos.shape[0], tail.size], tail, ballast]).astype(np.int64)
+        return _PlanSetup(d, d.ctrl, tail, ballast, full, substeps(dt), drive, consts, packed, cols, m.opt)
 
     def _tail_drive(self, physics):
         """tail_drive(physics.params, GAIT), remembered for this params object."""

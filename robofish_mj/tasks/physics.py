@@ -204,20 +204,24 @@ class Physics(dm_mujoco.Physics):
             if self.legacy_step and not split:
                 advance(m, d, 0, split=True)  # RK4: the final mj_step1 of legacy_step
 
-    def _stepper(self):
-        """The native.block.BlockStepper of this model / data (all actuators), or None without numba."""
+    def _native_ok(self) -> bool:
+        """Whether native.block's compiled stepping and read-outs are available (numba)."""
         if self._block_ok is None:
             from ..native import block as native_block
 
             type(self)._block_ok = native_block.available()
-        if not self._block_ok:
+        return self._block_ok
+
+    def _stepper(self):
+        """The native.block.BlockStepper of this model / data (all actuators), or None without numba."""
+        if not self._native_ok():
             return None
         b = self._block
         if b is None:
             from ..native.block import BlockStepper
 
-            m = self.model.ptr
-            b = self._block = BlockStepper(m, self.data.ptr, np.arange(m.nu))
+            m = self.mj_model
+            b = self._block = BlockStepper(m, self.mj_data, np.arange(m.nu))
         return b
 
     def _block_step(self, plan, rows: np.ndarray) -> bool:
@@ -315,11 +319,11 @@ class Physics(dm_mujoco.Physics):
 
     def _native_reader(self):
         """A native.block.StateReader of this model / data (the compiled FishState.read), or False without numba."""
-        if self._stepper() is None:
+        if not self._native_ok():
             return False
         from ..native.block import StateReader
 
-        return StateReader(self.model.ptr, self.data.ptr, self._state.ids)
+        return StateReader(self.mj_model, self.mj_data, self._state.ids)
 
     def position_ned(self) -> np.ndarray:
         """Centre of buoyancy in NED (m), (3,)."""

@@ -31,7 +31,7 @@ import numpy as np
 from ..control import paths
 from ..params import DEFAULT, FishParams
 from ..plant import step_times
-from .base import CONTROL_TIMESTEP, SUITE, FishTask, make_environment, tolerance
+from .base import SUITE, FishTask, make_environment, substeps, tolerance
 from .swim import MAX_SPEED, _noise
 
 __all__ = ["Track", "track", "track_p1", "track_p2", "resolve_path"]
@@ -137,12 +137,10 @@ class Track(FishTask):
                 tab[4] = last = i
             return tab[2][last], tab[3][last]
         dt = physics.mj_model.opt.timestep
-        n = max(1, int(round(CONTROL_TIMESTEP / dt)))
+        n = substeps(dt)
         times = step_times(t, dt, TABLE_STEPS * n)[::n]
         times = times[times <= max(t, self.path.duration)]  # no time the path is not asked for anyway
-        pos, vel = self.path.position(times), self.path.velocity(times)
-        pos.setflags(write=False)
-        vel.setflags(write=False)
+        pos, vel = self._evaluate(times)
         self._table = [self.path, times, pos, vel, 0]
         return pos[0], vel[0]
 
@@ -150,11 +148,15 @@ class Track(FishTask):
         """(path.position(t), path.velocity(t)), read-only, kept for the last t."""
         memo = self._memo
         if memo is None or memo[0] is not self.path or memo[1] != t:
-            pos, vel = self.path.position(t), self.path.velocity(t)
-            pos.setflags(write=False)
-            vel.setflags(write=False)
-            memo = self._memo = (self.path, t, pos, vel)
+            memo = self._memo = (self.path, t, *self._evaluate(t))
         return memo[2], memo[3]
+
+    def _evaluate(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """(path.position(t), path.velocity(t)) at a time or an array of times, read-only."""
+        pos, vel = self.path.position(t), self.path.velocity(t)
+        pos.setflags(write=False)
+        vel.setflags(write=False)
+        return pos, vel
 
     def path_error(self, physics) -> np.ndarray:
         """reference - position (NED, m), (3,)."""
