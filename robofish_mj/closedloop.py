@@ -64,6 +64,7 @@ class ClosedLoop:
         self.drive = taildrive.tail_drive(self.params, pattern)
         self._phase = 0.0  # beat phase (rad) of the controls last written: integrated, 2 pi f dt per step
         self._ctrl = np.zeros(taildrive.NACT)
+        self._dw = np.zeros(taildrive.NACT)  # drive_controls_core's scratch
         self.plant = Plant(self.params, model=model)
         self.model, self.data = self.plant.model, self.plant.data
         self.state = self.plant.state
@@ -138,7 +139,7 @@ class ClosedLoop:
             self._phase += omega * self._dt
         s, ds = taildrive.ramp_core(t, self.drive.ramp_time)
         taildrive.drive_controls_core(self._phase, omega, s, ds, *self.drive.core_args, a, cmd.turn_bias_rad,
-                                      self._ctrl)
+                                      self._ctrl, self._dw)
         d.ctrl[self._servo_ids] = self._ctrl[:3]
         d.ctrl[self._motor_ids] = self._ctrl[3:]
         d.ctrl[self._ballast_ids] = (cmd.ballast_x_m, cmd.ballast_y_m)

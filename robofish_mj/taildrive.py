@@ -178,14 +178,15 @@ def split_drive(drive: float, bias: float, params: FishParams, pattern: str = "f
     return tail_drive(params, pattern).split(drive, bias)
 
 
-def drive_controls_core(phase, omega, s, ds, cos, sin, bias_gain, rate_gain, a, b, out):
+def drive_controls_core(phase, omega, s, ds, cos, sin, bias_gain, rate_gain, a, b, out, dw):
     """Write the controls at one phase into ``out`` (NACT,): the scalar form of :meth:`TailDrive.controls`
     (the per-step closed loop and the compiled one both call it). phase (rad), omega (rad/s), s, ds the
-    ramp and its rate (1/s), a the amplitude scale, b the bias (rad)."""
+    ramp and its rate (1/s), a the amplitude scale, b the bias (rad); dw (NACT,) scratch (overwritten:
+    the wave's d/dphase per joint)."""
     nh, nq = cos.shape
-    dw = np.zeros(nq)  # the wave's d/dphase per joint; ``out`` holds the wave itself until the last loop
-    for q in range(nq):
+    for q in range(nq):  # ``out`` holds the wave itself until the last loop
         out[q] = 0.0
+        dw[q] = 0.0
     for h in range(nh):  # each harmonic's cos and sin once, for every joint
         ch = math.cos(h * phase)
         sh = math.sin(h * phase)

@@ -42,7 +42,7 @@ def test_phase_drive_at_constant_frequency_is_the_time_based_gait(params, patter
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
         for k in range(0, t.size, 37):
             s, ds = taildrive.ramp_core(t[k], drive.ramp_time)
-            taildrive.drive_controls_core(w * t[k], w, s, ds, *drive.core_args, a, b, out)
+            taildrive.drive_controls_core(w * t[k], w, s, ds, *drive.core_args, a, b, out, np.empty(out.size))
             np.testing.assert_allclose(out, got[k], rtol=0, atol=1e-14)
 
 

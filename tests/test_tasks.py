@@ -778,6 +778,40 @@ def test_native_readout_equals_fishstate_read():
         env.close()
 
 
+def test_step_readout_is_the_state_the_step_left():
+    """The read-outs taken inside a control step's native call (Physics.step_readout, what after_step
+    keeps for the reward and the observation) == plant.FishState.read of the state the step left, to the
+    bit; given once, and not after a reset (the time changed). The per-step loop takes none."""
+    from robofish_mj.native import block
+
+    if not block.available():
+        pytest.skip("numba missing")
+    env = tasks.load("dive", task_kwargs("dive"), {"time_limit": 2.0})
+    try:
+        env.reset()
+        ph, task, n = env.physics, env.task, env._n_sub_steps
+        for a in random_actions(env, 12, seed=4):
+            task.before_step(a, ph)
+            ph.step(n)
+            got = ph.step_readout()
+            assert got is not None
+            want = ph._state.read(ph.data.ptr, ph.hydro.last[6])
+            assert got.fin_thrust == want.fin_thrust
+            for name in ("position", "rotation", "euler", "velocity", "joint_angles", "ballast"):
+                np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+            assert ph.step_readout() is None  # once
+            task.after_step(ph)
+        ph.step(n)
+        with ph.reset_context():
+            pass
+        assert ph.step_readout() is None  # the state it read is gone
+        ph.substep_plan = None  # the per-step loop
+        ph.step(n)
+        assert ph.step_readout() is None
+    finally:
+        env.close()
+
+
 @pytest.mark.parametrize("n_sub, time_limit", [(None, 3.0), (5, 0.6)])
 def test_track_path_table_equals_path(n_sub, time_limit):
     """The track task's reference and reference velocity (read from its table of control-step times)

@@ -6,8 +6,9 @@
   ``robofish_mj.hydro_core`` compiled) and the native callback's registry, which
   ``robofish_mj.hydro.installed`` edits through :func:`register` / :func:`unregister`.
 * ``block`` -- a dm-control task's control step in one call: :func:`~robofish_mj.native.block.step_rows`
-  (a ctrl row, then one MuJoCo step, for each row, and the state check) and
-  :func:`~robofish_mj.native.block.read_state` (the common read-outs in NED).
+  (a ctrl row, then one MuJoCo step, for each row, and the state check),
+  :func:`~robofish_mj.native.block.read_state` (the common read-outs in NED) and
+  :func:`~robofish_mj.native.block.step_read` (the two in one call: a control step and its read-outs).
 * ``loop_kernel`` -- the compiled closed loop (:func:`~robofish_mj.native.loop_kernel.run_samples`,
   its record columns and parameter layouts).
 

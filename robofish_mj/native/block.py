@@ -8,7 +8,8 @@ then ``mj_step`` (or, in dm_control's ``legacy_step`` order, ``mj_step2`` then `
 called through libmujoco's addresses, stopping after a step in which MuJoCo reset a bad state
 (``d.time`` did not advance), as the Python loop does. The same calls in the same order as that
 loop, so the same trajectory to the bit (``tests/test_tasks.py`` checks it), with no Python per
-physics step and no control callback to install.
+physics step and no control callback to install. :func:`step_read` adds the common read-outs of the
+state it leaves (:func:`read_state`), so a task's control step is one call.
 
 It runs without the GIL. It calls MuJoCo outside the bindings, which turn MuJoCo's own errors
 (``mju_error``, e.g. "mj_stackAlloc: out of memory") into Python exceptions only around their own
@@ -23,12 +24,14 @@ from __future__ import annotations
 import ctypes
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from . import _ffi
 from ._ffi import available, data_field_offsets, mujoco_library
 
-__all__ = ["BlockStepper", "StateReader", "available", "arena_headroom", "step_rows", "read_state", "READ_SIZE"]
+__all__ = ["BlockStepper", "StateReader", "available", "arena_headroom", "step_rows", "read_state", "step_read",
+           "READ_SIZE"]
 
 READ_SIZE = 27  # entries of read_state's output
 
@@ -134,9 +137,25 @@ if _ffi.numba is not None:
         out[1] = ok
         return taken
 
+    @numba.njit(cache=True, nogil=True)
+    def step_read(cfg, rows, out, warnings, flat):
+        """:func:`step_rows`, then :func:`read_state` into flat (READ_SIZE,) where every step advanced
+        the time and the state passed the quick check (``out[3] == 1.0``; else flat is not written): a
+        control step's physics and its read-outs in one call.
+
+        cfg: :func:`step_rows`'s cfg, then :func:`read_state`'s (:meth:`BlockStepper.step_read`); out (4,):
+        [split (1.0: legacy_step order), max_qvel] read, then [d.time before the last step taken,
+        quick check passed] written (:func:`step_rows`'s out). Returns as :func:`step_rows`.
+        """
+        n_step_cfg = 14 + cfg[13]
+        taken = step_rows(cfg[:n_step_cfg], rows, 1 if out[0] == 1.0 else 0, out[1], out[2:], warnings)
+        if taken > 0 and out[3] == 1.0:
+            read_state(cfg[n_step_cfg:], np.empty(6), np.empty((3, 3)), flat)
+        return taken
+
     _here = Path(__file__).resolve().parent
     _ffi.drop_stale_cache("robofish_native_block.stamp", [_here / "block.py", _here / "_ffi.py", _here.parent / "model.py"],
-                          [step_rows, read_state, euler_zyx])
+                          [step_rows, read_state, step_read, euler_zyx])
 
 
 def functions() -> np.ndarray:
@@ -184,19 +203,21 @@ class BlockStepper:
             [offs["time"], offs["ctrl"], offs["qpos"], offs["qvel"], offs["warning_number"]],
             [len(data.warning.number), model.nq, model.nv, acts.size], acts]).astype(np.int64)
         self.nact = acts.size
-        self.out = np.zeros(2)  # [d.time before the last step taken (s), 1.0 if the quick check passed]
         self.warnings = np.zeros(len(data.warning.number), dtype=np.int32)  # warning counts before the last call
         self._max_qvel = float(MAX_QVEL)
+        self._half_arena = data.narena // 2  # bytes (the arena's size is fixed for an MjData)
+        self._io = np.array([0.0, self._max_qvel, 0.0, 0.0])  # step_read's out: [split, max_qvel], then out
+        self.out = self._io[2:]  # [d.time before the last step taken (s), 1.0 if the quick check passed]
+        self._read_cfg = None  # (step_read's cfg, the StateReader it holds)
         if BlockStepper._words is None:
             BlockStepper._words = _callback_words()
 
     def usable(self) -> bool:
         """True where :meth:`step` may run: no control or passive callback installed through the
         bindings' Python trampoline (it needs their error handling) and MuJoCo's arena at most half used
-        so far (``maxuse_arena``). The callbacks are checked in full when their addresses change."""
-        import mujoco
-
-        if not arena_headroom(self.data):
+        so far (``maxuse_arena``, as :func:`arena_headroom`). The callbacks are checked in full when their
+        addresses change."""
+        if self.data.maxuse_arena > self._half_arena:
             return False
         control, passive = self._words
         key = (control.value, passive.value)
@@ -208,6 +229,10 @@ class BlockStepper:
         _CALLBACKS_SEEN[0] = key
         return True
 
+    def _check_rows(self, rows: np.ndarray) -> None:
+        if rows.ndim != 2 or rows.shape[1] != self.nact:
+            raise ValueError(f"rows must have shape (n, {self.nact}), got {rows.shape}")
+
     def step(self, rows: np.ndarray, *, split: bool) -> int:
         """Step len(rows) physics steps, ctrl[actuators] = rows[k] before step k (see :func:`step_rows`);
         rows: a float64 ndarray (n, nact).
@@ -217,9 +242,22 @@ class BlockStepper:
         check (no new warning, finite qpos, |qvel| <= ``plant.MAX_QVEL``), and ``warnings`` holds the
         warning counts from before the call.
         """
-        if rows.ndim != 2 or rows.shape[1] != self.nact:
-            raise ValueError(f"rows must have shape (n, {self.nact}), got {rows.shape}")
+        self._check_rows(rows)
         return step_rows(self.cfg, rows, 1 if split else 0, self._max_qvel, self.out, self.warnings)
+
+    def step_read(self, rows: np.ndarray, reader: "StateReader", *, split: bool) -> tuple[int, np.ndarray | None]:
+        """:meth:`step`, and the read-outs of the state it leaves (``reader``'s, of the same data) in the
+        same native call (:func:`step_read`): (as :meth:`step`, a fresh (READ_SIZE,) array, or None where
+        a step was reset or the quick check failed). ``out`` and ``warnings`` as after :meth:`step`."""
+        self._check_rows(rows)
+        cfg = self._read_cfg
+        if cfg is None or cfg[1] is not reader:
+            cfg = self._read_cfg = (np.concatenate([self.cfg, reader.cfg]), reader)
+        io = self._io
+        io[0] = 1.0 if split else 0.0
+        flat = np.empty(READ_SIZE)
+        k = step_read(cfg[0], rows, io, self.warnings, flat)
+        return k, (flat if k > 0 and io[3] == 1.0 else None)
 
 
 class StateReader:
@@ -230,8 +268,6 @@ class StateReader:
     """
 
     def __init__(self, model, data, ids):
-        import mujoco
-
         _ffi.require()
         offs = data_field_offsets(model)
         objvel = ctypes.cast(mujoco_library().mj_objectVelocity, ctypes.c_void_p).value

@@ -146,6 +146,7 @@ if _ffi.numba is not None:
         refs = np.zeros(4)
         feedback = np.zeros(4)
         tail = np.zeros(drive_cos.shape[1])
+        dw = np.zeros(drive_cos.shape[1])  # drive_controls_core's scratch
         two_pi = 2.0 * np.pi
         step = p.step
         nrec = 0
@@ -199,7 +200,8 @@ if _ffi.numba is not None:
             for j in range(nb):
                 p.phase += omega * dt
                 sr, dsr = ramp_core(time[0] - offset + dt, p.ramp_time)
-                drive_controls_core(p.phase, omega, sr, dsr, drive_cos, drive_sin, bias_gain, rate_gain, a, b, tail)
+                drive_controls_core(p.phase, omega, sr, dsr, drive_cos, drive_sin, bias_gain, rate_gain, a, b, tail,
+                                    dw)
                 for q in range(nact):
                     ctrl[p.acts[q]] = tail[q]
                 ctrl[p.ballast_act[0]] = rlc[2, 0]

@@ -131,13 +131,13 @@ if _native.numba is not None:
         f, amp = _split_drive_core(command[0], bias, consts[2], consts[3], consts[4], consts[5], consts[6])
         omega = 2.0 * math.pi * f
         step = omega * dt
-        out = np.empty(drive.shape[1])
+        out, dw = np.empty(drive.shape[1]), np.empty(drive.shape[1])
         nb = cols.shape[0] - 2 - ntail
         for k in range(phases.shape[0]):
             phase = phase + step
             phases[k] = phase
             s, ds = _ramp_core(t0 + dt * (k + 1), ramp_time)
-            _drive_controls_core(phase, omega, s, ds, cos, sin, bias_gain, rate_gain, amp, bias, out)
+            _drive_controls_core(phase, omega, s, ds, cos, sin, bias_gain, rate_gain, amp, bias, out, dw)
             for j in range(ntail):
                 plan[k, cols[2 + j]] = out[j]
             for j in range(nb):
@@ -171,6 +171,8 @@ class _PlanSetup(NamedTuple):
     packed: np.ndarray  # the drive's cos, sin, bias_gain, rate_gain stacked, as _plan_kernel takes them
     cols: np.ndarray  # [nh, ntail, tail ids, ballast ids], as _plan_kernel takes them
     opt: object  # the model's options (a view: a later change of dt shows)
+    plan: np.ndarray  # (nstep, nu) the planned rows, rewritten every control step
+    phases: np.ndarray  # (nstep,) the planned steps' phases (rad), rewritten every control step
 
 
 def _ramped_controls(drive, phases: np.ndarray, omega: float, amp: float, bias: float) -> np.ndarray:
@@ -345,10 +347,11 @@ class FishTask(base.Task):
         setup = self._plan_cols
         if setup is None or setup.data is not d or setup.opt.timestep != setup.consts[0]:  # new data, or dt changed
             setup = self._plan_cols = self._plan_setup(physics)
-        _, ctrl, tail, ballast, full, n, drive, consts, packed, pcols, _ = setup
-        plan = np.empty((n, ctrl.shape[0])) if full else np.repeat(ctrl[None, :], n, axis=0)  # full: no held rows
+        _, ctrl, tail, ballast, full, n, drive, consts, packed, pcols, _, plan, phases = setup
+        if not full:  # the rows' other actuators hold their ctrl
+            plan[:] = ctrl
         if _plan_native is not None and self.native_plan:
-            self._phases = phases = np.empty(n)
+            self._phases = phases
             self._omega = _plan_native(a, self._phase, d.time, consts, packed, pcols, phases, plan, ctrl)
         else:
             bias, dt = float(a[1]), consts[0]
@@ -371,7 +374,9 @@ class FishTask(base.Task):
         consts = np.array([dt, drive.ramp_time, *drive.split_args])
         packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
         cols = np.concatenate([[drive.cos.shape[0], tail.size], tail, ballast]).astype(np.int64)
-        return _PlanSetup(d, d.ctrl, tail, ballast, full, substeps(dt), drive, consts, packed, cols, m.opt)
+        n = substeps(dt)
+        return _PlanSetup(d, d.ctrl, tail, ballast, full, n, drive, consts, packed, cols, m.opt, np.empty((n, m.nu)),
+                          np.empty(n))
 
     def _tail_drive(self, physics):
         """tail_drive(physics.params, GAIT), remembered for this params object."""
@@ -425,8 +430,10 @@ class FishTask(base.Task):
 
     # --- observations -------------------------------------------------------------
     def after_step(self, physics) -> None:
-        """Read the state once for this control step's reward and observation (``readout``)."""
-        self._readout = physics.readout()
+        """Read the state once for this control step's reward and observation (``readout``): the
+        read-outs the step took in its native call where it did (``Physics.step_readout``)."""
+        r = physics.step_readout()
+        self._readout = r if r is not None else physics.readout()
 
     def readout(self, physics):
         """The common read-outs (``Physics.readout``) of the current state: those read after this

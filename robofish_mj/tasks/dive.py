@@ -63,8 +63,10 @@ class Dive(FishTask):
         return [float(self.target_pitch - pitch), float(wrap_angle(self.target_roll - roll))]
 
     def task_observations(self, physics) -> OrderedDict:
-        return OrderedDict(target_attitude=[self.target_pitch, self.target_roll],
-                           attitude_error=self.attitude_error(physics))
+        out = OrderedDict()
+        out["target_attitude"] = [self.target_pitch, self.target_roll]  # get_observation makes arrays of them
+        out["attitude_error"] = self.attitude_error(physics)
+        return out
 
     def get_reward(self, physics) -> float:
         ep, er = self.attitude_error(physics)

@@ -55,8 +55,10 @@ class Heading(FishTask):
         return float(wrap_angle(self.target_heading - self.readout(physics).euler[2]))
 
     def task_observations(self, physics) -> OrderedDict:
-        return OrderedDict(target_heading=np.array([self.target_heading]),
-                           heading_error=np.array([self.heading_error(physics)]))
+        out = OrderedDict()
+        out["target_heading"] = np.array([self.target_heading])
+        out["heading_error"] = np.array([self.heading_error(physics)])
+        return out
 
     def get_reward(self, physics) -> float:
         return float(tolerance(self.heading_error(physics), bounds=(-HEADING_BOUND, HEADING_BOUND),

@@ -15,9 +15,10 @@ pieces of plumbing that belong to the simulated world, not to a task:
   into ``ctrl`` itself. When the hook's controls for the coming steps are known
   in advance, the Task also sets ``substep_plan`` (see :class:`SubstepPlan`):
   ``step(n)`` then runs the n steps in one native call
-  (``robofish_mj.native.block.step_rows``: the per-step loop itself, ctrl rows
+  (``robofish_mj.native.block.step_read``: the per-step loop itself, ctrl rows
   and MuJoCo steps, compiled; the same calls, so the same trajectory and the
-  same divergence report to the bit), with no Python per sub-step.
+  same divergence report to the bit), with no Python per sub-step, and reads
+  the state they leave in the same call (:meth:`Physics.step_readout`).
 * divergence detection: every step / forward (``check_invalid_state``) raises
   :class:`DivergenceError` (a ``plant.DivergenceError`` and a dm_control
   ``PhysicsError``) naming the simulated time and the cause when MuJoCo warns
@@ -100,6 +101,7 @@ class Physics(dm_mujoco.Physics):
     _reader = None  # native.block.StateReader of this model / data, False without numba (built on first use)
     _block_ok: bool | None = None  # whether the native block stepping is available (numba)
     _diverged_at: float | None = None  # s, time of the step after which MuJoCo reset a bad state
+    _stepped = None  # (read_state output, d.time) of the state the last native block step left (step_readout)
 
     def __init__(self, data, params: FishParams | None = None):
         """Args: data: a ``dm_control.mujoco.wrapper.MjData``; params: the FishParams the model was built with."""
@@ -127,7 +129,7 @@ class Physics(dm_mujoco.Physics):
             self._hydro = stack.enter_context(hydro.installed(model_ptr, self._params or DEFAULT))
             self._hydro_stack = stack
             self._state = FishState(model_ptr)
-        self._block = self._reader = None
+        self._block = self._reader = self._stepped = None
         super()._reload_from_data(data)
         self.mj_model, self.mj_data = data.model.ptr, data.ptr
 
@@ -177,6 +179,7 @@ class Physics(dm_mujoco.Physics):
         knows the hook's rows for these steps, the same steps run in one native call
         instead (:meth:`_block_step`; same result to the bit, no Python per step).
         """
+        self._stepped = None
         hook = self.substep_control
         if hook is None:
             super().step(nstep)
@@ -225,15 +228,17 @@ class Physics(dm_mujoco.Physics):
         return b
 
     def _block_step(self, plan, rows: np.ndarray) -> bool:
-        """Step len(rows) physics steps in one native call, ctrl = rows[k] before step k.
+        """Step len(rows) physics steps in one native call, ctrl = rows[k] before step k, and read the
+        state they leave (:meth:`step_readout`).
 
-        ``native.block.step_rows`` runs the per-step loop of :meth:`step` itself (legacy_step:
+        ``native.block.step_read`` runs the per-step loop of :meth:`step` itself (legacy_step:
         ``mj_step2`` then ``mj_step1`` per step; else ``mj_step``), stopping where MuJoCo reset a bad
-        state, so the same trajectory and the same divergence report to the bit;
-        ``plan.substep_advance`` then does the hook's bookkeeping. False (nothing done) where this
-        path does not apply: RK4 in legacy_step order (it ends on one more ``mj_step1``, which the
-        check covers), no numba, or where ``BlockStepper.usable`` says no (a callback through the
-        bindings' Python trampoline, or MuJoCo's arena over half used). True: done and checked.
+        state, so the same trajectory and the same divergence report to the bit, then the read-outs
+        of :meth:`readout`; ``plan.substep_advance`` then does the hook's bookkeeping. False (nothing
+        done) where this path does not apply: RK4 in legacy_step order (it ends on one more
+        ``mj_step1``, which the check covers), no numba, or where ``BlockStepper.usable`` says no (a
+        callback through the bindings' Python trampoline, or MuJoCo's arena over half used). True:
+        done and checked.
         """
         stepper = self._block if self._block is not None else self._stepper()
         if stepper is None or not stepper.usable():
@@ -241,12 +246,13 @@ class Physics(dm_mujoco.Physics):
         legacy = self.legacy_step
         if legacy and stepper.opt.integrator == _RK4:
             return False
-        d = stepper.data
-        t0 = d.time
-        k = stepper.step(rows, split=legacy)
+        reader = self._reader if self._reader is not None else self._native_reader()
+        t0 = stepper.data.time
+        k, flat = stepper.step_read(rows, reader, split=legacy)
         plan.substep_advance(self, abs(k))
         h = self._hydro
-        if k > 0 and stepper.out[1] == 1.0 and (h is None or h.error is None):
+        if flat is not None and (h is None or h.error is None):
+            self._stepped = (flat, stepper.data.time)
             return True  # done, and the state passed _check_state's quick test (in the kernel)
         # k < 0: MuJoCo reset the state in step -k - 1, the last one taken: report that step
         self._check_state(stepper.warnings, t0, float(stepper.out[0]) + stepper.opt.timestep if k < 0 else None)
@@ -310,20 +316,36 @@ class Physics(dm_mujoco.Physics):
         indices; the same values as the methods below (which a task may cache per control step)."""
         h = self._hydro
         fin = h.last[6] if h is not None else 0.0
-        reader = self._reader
-        if reader is None:
-            reader = self._reader = self._native_reader()
+        reader = self._reader if self._reader is not None else self._native_reader()
         if reader is False:
             return self._state.read(self.data.ptr, fin)
         return Readout.from_flat(reader.read(), fin)
 
+    def step_readout(self) -> Readout | None:
+        """:meth:`readout` of the state the last :meth:`step` left, taken inside its native call, once;
+        None where that step took none (the per-step loop, a failed check), or where the time has
+        changed since (a reset).
+
+        For the caller that runs right after :meth:`step`, before anything changes the state (FishTask's
+        ``after_step``, which dm_control calls next): a state edited in between at the same time is not
+        seen.
+        """
+        stepped, self._stepped = self._stepped, None
+        if stepped is None or stepped[1] != self.mj_data.time:
+            return None
+        h = self._hydro
+        return Readout.from_flat(stepped[0], h.last[6] if h is not None else 0.0)
+
     def _native_reader(self):
-        """A native.block.StateReader of this model / data (the compiled FishState.read), or False without numba."""
+        """The native.block.StateReader of this model / data (the compiled FishState.read), or False
+        without numba; built once (``_reader``)."""
         if not self._native_ok():
+            self._reader = False
             return False
         from ..native.block import StateReader
 
-        return StateReader(self.mj_model, self.mj_data, self._state.ids)
+        self._reader = StateReader(self.mj_model, self.mj_data, self._state.ids)
+        return self._reader
 
     def position_ned(self) -> np.ndarray:
         """Centre of buoyancy in NED (m), (3,)."""
