@@ -11,6 +11,9 @@ drifts from one minute to the next, so only ratios within a round count):
   for the same simulated time: ``ctrl[:] = row; mujoco.mj_step(m, d)`` per physics step;
 * physics, native block: the same, one ``native.block.step_rows`` call per control step (the rows
   and the ``mj_step`` calls in machine code: no Python per physics step), the env's own stepper;
+* env and native block in turns (``interleaved_time``): the same two, timed in turns of 10
+  control steps over one episode, so both meet the same moments of the machine (its speed changes
+  within a second, which moves single rounds' ratios by +-30 %);
 * bare physics: the Python loop after ``env.close()`` (no callback: context only);
 * env + autopilot policy (``--autopilot``): ``tasks.run(env, tasks.autopilot_policy(env))``.
 
@@ -33,7 +36,8 @@ import mujoco
 import numpy as np
 
 from robofish_mj import tasks
-from robofish_mj.commands.bench import block_time, env_load, env_record, env_time, loop_time  # robofish bench's
+from robofish_mj.commands.bench import (block_time, env_load, env_record, env_time,  # robofish bench's
+                                        interleaved_time, loop_time)
 
 def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, autopilot: bool = False) -> dict:
     env = env_load(name, seconds, legacy_step=legacy)
@@ -51,6 +55,7 @@ def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, aut
     for _ in range(repeats):
         r = {"env": env_time(env, nsteps), "loop": loop_time(m, data0, plan)}
         r["block"] = block_time(m, data0, plan, n_sub)
+        r["interleaved"] = interleaved_time(env, m, data0, plan, n_sub)
         if autopilot:
             ap = env_load(name, seconds, legacy_step=legacy)
             try:
@@ -62,14 +67,16 @@ def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, aut
     native = bool(env.physics.hydro.native)
     env.close()
     bare = statistics.median(loop_time(m, data0, plan).wall for _ in range(repeats))
-    med = {k: statistics.median(r[k][0] for r in rounds) for k in rounds[0]}
+    med = {k: statistics.median(r[k][0] for r in rounds) for k in rounds[0] if k != "interleaved"}
     ratio = {k: statistics.median(r[k][0] / r["env"][0] for r in rounds) for k in ("loop", "block")}
     ratio_cpu = {k: statistics.median(r[k][1] / r["env"][1] for r in rounds) for k in ("loop", "block")}
+    inter = [r["interleaved"][1][0] / r["interleaved"][0][0] for r in rounds]  # block / env, wall
     return dict(task=name, seconds=seconds, repeats=repeats, n_sub=n_sub, nsteps=nsteps, dt=m.opt.timestep,
                 native=native, legacy_step=legacy, same_trajectory=same, wall=med, bare_wall=bare,
                 ratio_to_loop=ratio["loop"], ratio_to_block=ratio["block"], rounds_to_block=[
                     r["block"][0] / r["env"][0] for r in rounds], cpu_ratio_to_loop=ratio_cpu["loop"],
-                cpu_ratio_to_block=ratio_cpu["block"],
+                cpu_ratio_to_block=ratio_cpu["block"], interleaved_to_block=statistics.median(inter),
+                rounds_interleaved=inter,
                 load=os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan"))
 
 
@@ -92,6 +99,8 @@ def report(r: dict) -> None:
           f"physics, {r['ratio_to_block']:.2f}x the native-block physics (rounds "
           f"{min(r['rounds_to_block']):.2f}-{max(r['rounds_to_block']):.2f}x); by the CPU clock "
           f"{r['cpu_ratio_to_loop']:.2f}x and {r['cpu_ratio_to_block']:.2f}x")
+    print(f"env / native-block physics timed in turns of 10 control steps: {r['interleaved_to_block']:.2f}x "
+          f"(rounds {min(r['rounds_interleaved']):.2f}-{max(r['rounds_interleaved']):.2f}x)")
 
 
 def main() -> None:

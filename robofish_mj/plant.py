@@ -156,30 +156,17 @@ class Readout:
     ballast (2,) m; fin_thrust (N).
     """
 
-    __slots__ = ("position", "_rotation", "_flat", "euler", "velocity", "joint_angles", "ballast", "fin_thrust")
+    __slots__ = ("position", "rotation", "euler", "velocity", "joint_angles", "ballast", "fin_thrust")
 
     @classmethod
     def from_flat(cls, flat: np.ndarray, fin_thrust: float) -> "Readout":
         """Views of one (27,) array: position (3), rotation (9, row-major), euler (3), velocity (6),
-        joint angles (4), ballast (2), the layout of ``robofish_mj.native.block.read_state``; the
-        rotation's view is made when first read (most tasks do not)."""
+        joint angles (4), ballast (2), the layout of ``robofish_mj.native.block.read_state``."""
         r = cls()
-        r._flat, r._rotation = flat, None
-        r.position, r.euler = flat[0:3], flat[12:15]
+        r.position, r.rotation, r.euler = flat[0:3], flat[3:12].reshape(3, 3), flat[12:15]
         r.velocity, r.joint_angles, r.ballast = flat[15:21], flat[21:25], flat[25:27]
         r.fin_thrust = float(fin_thrust)
         return r
-
-    @property
-    def rotation(self) -> np.ndarray:
-        """Body-to-earth rotation in NED axes, (3, 3)."""
-        if self._rotation is None:
-            self._rotation = self._flat[3:12].reshape(3, 3)
-        return self._rotation
-
-    @rotation.setter
-    def rotation(self, value: np.ndarray) -> None:
-        self._rotation = value
 
 
 SENSORS = ("cb_pos", "head_quat", "head_vel", "head_gyro", "tail_tip")  # robofish.xml's sensors, read in NED

@@ -159,7 +159,7 @@ def test_bench_env_rate_compares_the_env_with_its_own_physics():
         env.close()
     e = bench.env_rate("swim", 0.2, repeats=2)
     assert e["n_sub"] == 10 and e["env_steps_per_s"] > 0.0
-    assert set(e["ratio"]) == ({"loop", "block"} if native.available() else {"loop"})
+    assert set(e["ratio"]) == ({"loop", "block", "turns"} if native.available() else {"loop"})
     assert all(v > 0.0 for v in e["ratio"].values())
 
 

@@ -20,7 +20,7 @@ native_compile_s, realtime {mode, sim_s, wall_s, setup_s, factor, factors, facto
 bare_factor, x_bare, x_bare_median (median of each run's ratio to the bare run next to it), physics_factor,
 overhead}, batch {nfish, threads, steps_per_s_1, steps_per_s_n,
 speedup}, env {task, sim_s, n_sub, env_steps_per_s, physics_steps_per_s {loop, block}, ratio {loop,
-block} (wall clock), ratio_cpu {loop, block} (CPU clock)}, render {ms_per_frame} or {skipped: reason}.
+block, turns} (wall clock), ratio_cpu {loop, block, turns} (CPU clock)}, render {ms_per_frame} or {skipped: reason}.
 """
 
 from __future__ import annotations
@@ -263,15 +263,41 @@ def block_time(m, data0, plan: np.ndarray, n_sub: int) -> Clocks:
     return _since(t0)
 
 
+def interleaved_time(env, m, data0, plan: np.ndarray, n_sub: int, chunk: int = 10) -> tuple[Clocks, Clocks]:
+    """(env, block) seconds: an episode of ``env.step(ENV_ACTION)`` from a reset, and :func:`block_time`'s
+    work (the recorded ``plan`` from a copy of data0), timed in turns of ``chunk`` control steps each, so
+    that the two meet the same moments of this shared machine, whose speed changes within a second."""
+    import copy
+
+    from ..native.block import BlockStepper
+
+    stepper = BlockStepper(m, copy.copy(data0), np.arange(m.nu))
+    nsteps = plan.shape[0] // n_sub
+    env.reset()
+    spent = np.zeros(4)  # env wall, env CPU, block wall, block CPU (s)
+    for c in range(0, nsteps, chunk):
+        stop = min(c + chunk, nsteps)
+        t0 = _clocks()
+        for _ in range(c, stop):
+            env.step(ENV_ACTION)
+        t1 = _clocks()
+        for k in range(c * n_sub, stop * n_sub, n_sub):
+            stepper.step(plan[k:k + n_sub], split=False)
+        t2 = _clocks()
+        spent += (t1[0] - t0[0], t1[1] - t0[1], t2[0] - t1[0], t2[1] - t1[1])
+    return Clocks(spent[0], spent[1]), Clocks(spent[2], spent[3])
+
+
 def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict:
     """The dm-control env's step rate with a fixed action against its physics' own.
 
     The env (``tasks.load(task)``) steps ``seconds`` of ``ENV_ACTION``; its physics alone steps the
     same model, hydrodynamics, initial state and control rows (recorded from the env) for the same
     simulated time, once in a Python loop of ``mj_step`` and once as one ``native.block.step_rows``
-    call per control step (``block``: the env's own stepper without the env). Rounds alternate; medians of the per-round ratios env / physics
-    (= physics time / env time, the same simulated time), by the wall clock (``ratio``) and by this
-    thread's CPU clock (``ratio_cpu``).
+    call per control step (``block``: the env's own stepper without the env). Rounds alternate; medians
+    of the per-round ratios env / physics (= physics time / env time, the same simulated time), by the
+    wall clock (``ratio``) and by this thread's CPU clock (``ratio_cpu``). ``turns``: env / ``block``
+    timed in turns of 10 control steps (:func:`interleaved_time`), the steadiest of the three.
     """
     import statistics
 
@@ -283,11 +309,12 @@ def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict
         n_sub = int(round(env.control_timestep() / m.opt.timestep))
         nsteps = int(round(seconds / env.control_timestep()))
         data0, plan = env_record(env, nsteps)
-        rounds = []
+        rounds, turns = [], []
         for _ in range(max(1, int(repeats))):
             r = {"env": env_time(env, nsteps), "loop": loop_time(m, data0, plan)}
             if native.available():
                 r["block"] = block_time(m, data0, plan, n_sub)
+                turns.append(interleaved_time(env, m, data0, plan, n_sub))  # (env, block)
             rounds.append(r)
     finally:
         env.close()
@@ -297,6 +324,9 @@ def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict
            "physics_steps_per_s": {k: nsteps * n_sub / statistics.median(r[k].wall for r in rounds) for k in kinds}}
     out["ratio"] = {k: statistics.median(r[k].wall / r["env"].wall for r in rounds) for k in kinds}
     out["ratio_cpu"] = {k: statistics.median(r[k].cpu / r["env"].cpu for r in rounds) for k in kinds}
+    if turns:
+        out["ratio"]["turns"] = statistics.median(b.wall / e.wall for e, b in turns)
+        out["ratio_cpu"]["turns"] = statistics.median(b.cpu / e.cpu for e, b in turns)
     return out
 
 
@@ -371,9 +401,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"batch of {b['nfish']} fish: {b['steps_per_s_1']:.0f} steps/s on 1 thread, "
           f"{b['steps_per_s_n']:.0f} on {b['threads']} ({b['speedup']:.2f}x)")
     e = res["env"]
+    how = {"loop": "per step in Python", "block": "in native blocks", "turns": "in native blocks, timed in turns"}
     physics = ", ".join(f"{e['ratio'][k]:.2f}x ({e['ratio_cpu'][k]:.2f}x by the CPU clock) its physics stepped "
-                        f"{'per step in Python' if k == 'loop' else 'in native blocks'} "
-                        f"({e['physics_steps_per_s'][k]:.0f} steps/s)" for k in e["ratio"])
+                        f"{how[k]}" + (f" ({e['physics_steps_per_s'][k]:.0f} steps/s)" if k in e["physics_steps_per_s"]
+                                       else "") for k in e["ratio"])
     print(f"dm-control env ({e['task']}, fixed action): {e['env_steps_per_s']:.0f} env steps/s of {e['n_sub']} "
           f"physics steps; {physics}")
     r = res["render"]
