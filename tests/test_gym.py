@@ -137,7 +137,7 @@ def test_seeding(env_id):
         np.testing.assert_array_equal(o1, o2)
         np.testing.assert_array_equal(p1, p2)
         assert not np.array_equal(o1, o3) and not np.array_equal(p1, p3)
-        o4, p4 = env.reset()[0], None  # no seed: the stream goes on, a new start
+        o4 = env.reset()[0]  # no seed: the stream goes on, a new start
         assert not np.array_equal(o4, o3)
 
 

@@ -37,7 +37,7 @@ from ..params import check_range
 from .core import path_references_core, ring_mean, ring_push, turn_with_feedforward
 from .guidance import horizontal_curvature, tangent_angles
 from .paths import Path, get_path
-from .rlc import ReachingLawController, RLCGains, RLCState
+from .rlc import ReachingLawController, RLCGains
 
 __all__ = ["CHANNELS", "SPEED_LAWS", "yaw_gains", "AutopilotConfig", "Measurement", "Command", "References", "Autopilot",
            "AutopilotState", "next_sample_time"]
