@@ -11,9 +11,10 @@ drifts from one minute to the next, so only ratios within a round count):
   for the same simulated time: ``ctrl[:] = row; mujoco.mj_step(m, d)`` per physics step;
 * physics, native block: the same, one ``native.block.step_rows`` call per control step (the rows
   and the ``mj_step`` calls in machine code: no Python per physics step), the env's own stepper;
-* env and native block in turns (``interleaved_time``): the same two, timed in turns of 10
-  control steps over one episode, so both meet the same moments of the machine (its speed changes
-  within a second, which moves single rounds' ratios by +-30 %);
+* env and native block in turns (``interleaved_time``): the two, timed in turns of 10 control
+  steps over one episode, so both meet the same moments of the machine (its speed changes within a
+  second: single rounds' ratios ranged 0.43-1.25x in one run). The env starts from its own reset, a
+  few mm from the recorded start: the same work;
 * bare physics: the Python loop after ``env.close()`` (no callback: context only);
 * env + autopilot policy (``--autopilot``): ``tasks.run(env, tasks.autopilot_policy(env))``.
 

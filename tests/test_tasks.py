@@ -781,7 +781,7 @@ def test_native_readout_equals_fishstate_read():
 def test_step_readout_is_the_state_the_step_left():
     """The read-outs taken inside a control step's native call (Physics.step_readout, what after_step
     keeps for the reward and the observation) == plant.FishState.read of the state the step left, to the
-    bit; given once, and not after a reset (the time changed). The per-step loop takes none."""
+    bit; given once, and not after forward, set_state or a reset. The per-step loop takes none."""
     from robofish_mj.native import block
 
     if not block.available():
@@ -801,6 +801,11 @@ def test_step_readout_is_the_state_the_step_left():
                 np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
             assert ph.step_readout() is None  # once
             task.after_step(ph)
+        for edit in (ph.forward, lambda: ph.set_state(ph.get_state())):  # the state may have been edited
+            task.before_step(a, ph)
+            ph.step(n)
+            edit()
+            assert ph.step_readout() is None
         ph.step(n)
         with ph.reset_context():
             pass

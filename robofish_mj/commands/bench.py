@@ -292,7 +292,8 @@ def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict
     """The dm-control env's step rate with a fixed action against its physics' own.
 
     The env (``tasks.load(task)``) steps ``seconds`` of ``ENV_ACTION``; its physics alone steps the
-    same model, hydrodynamics, initial state and control rows (recorded from the env) for the same
+    same model, hydrodynamics and control rows, from the state of the recording's reset (the env's
+    own resets draw their start afresh, a few mm away: the same work), for the same
     simulated time, once in a Python loop of ``mj_step`` and once as one ``native.block.step_rows``
     call per control step (``block``: the env's own stepper without the env). Rounds alternate; medians
     of the per-round ratios env / physics (= physics time / env time, the same simulated time), by the

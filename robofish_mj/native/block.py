@@ -204,9 +204,8 @@ class BlockStepper:
             [len(data.warning.number), model.nq, model.nv, acts.size], acts]).astype(np.int64)
         self.nact = acts.size
         self.warnings = np.zeros(len(data.warning.number), dtype=np.int32)  # warning counts before the last call
-        self._max_qvel = float(MAX_QVEL)
         self._half_arena = data.narena // 2  # bytes (the arena's size is fixed for an MjData)
-        self._io = np.array([0.0, self._max_qvel, 0.0, 0.0])  # step_read's out: [split, max_qvel], then out
+        self._io = np.array([0.0, MAX_QVEL, 0.0, 0.0])  # step_read's out: [split, max_qvel], then out
         self.out = self._io[2:]  # [d.time before the last step taken (s), 1.0 if the quick check passed]
         self._read_cfg = None  # (step_read's cfg, the StateReader it holds)
         if BlockStepper._words is None:
@@ -243,7 +242,7 @@ class BlockStepper:
         warning counts from before the call.
         """
         self._check_rows(rows)
-        return step_rows(self.cfg, rows, 1 if split else 0, self._max_qvel, self.out, self.warnings)
+        return step_rows(self.cfg, rows, 1 if split else 0, self._io[1], self.out, self.warnings)
 
     def step_read(self, rows: np.ndarray, reader: "StateReader", *, split: bool) -> tuple[int, np.ndarray | None]:
         """:meth:`step`, and the read-outs of the state it leaves (``reader``'s, of the same data) in the
@@ -252,6 +251,8 @@ class BlockStepper:
         self._check_rows(rows)
         cfg = self._read_cfg
         if cfg is None or cfg[1] is not reader:
+            if reader.cfg[1] != self.cfg[1]:
+                raise ValueError("reader must read the data this stepper steps (a StateReader of the same MjData)")
             cfg = self._read_cfg = (np.concatenate([self.cfg, reader.cfg]), reader)
         io = self._io
         io[0] = 1.0 if split else 0.0

@@ -431,7 +431,8 @@ class FishTask(base.Task):
     # --- observations -------------------------------------------------------------
     def after_step(self, physics) -> None:
         """Read the state once for this control step's reward and observation (``readout``): the
-        read-outs the step took in its native call where it did (``Physics.step_readout``)."""
+        read-outs the step took in its native call where it did (``Physics.step_readout``). dm_control
+        calls it right after the step; a caller that edits the state in between calls ``forward``."""
         r = physics.step_readout()
         self._readout = r if r is not None else physics.readout()
 

@@ -227,6 +227,21 @@ class Physics(dm_mujoco.Physics):
             b = self._block = BlockStepper(m, self.mj_data, np.arange(m.nu))
         return b
 
+    def forward(self) -> None:
+        """dm_control's ``forward``; the read-out the last step took (:meth:`step_readout`) is dropped."""
+        self._stepped = None
+        super().forward()
+
+    def set_state(self, physics_state, sig=None) -> None:
+        """dm_control's ``set_state``; the read-out the last step took (:meth:`step_readout`) is dropped."""
+        self._stepped = None
+        super().set_state(physics_state, sig)
+
+    def reset(self, keyframe_id=None) -> None:
+        """dm_control's ``reset``; the read-out the last step took (:meth:`step_readout`) is dropped."""
+        self._stepped = None
+        super().reset(keyframe_id)
+
     def _block_step(self, plan, rows: np.ndarray) -> bool:
         """Step len(rows) physics steps in one native call, ctrl = rows[k] before step k, and read the
         state they leave (:meth:`step_readout`).
@@ -323,12 +338,12 @@ class Physics(dm_mujoco.Physics):
 
     def step_readout(self) -> Readout | None:
         """:meth:`readout` of the state the last :meth:`step` left, taken inside its native call, once;
-        None where that step took none (the per-step loop, a failed check), or where the time has
-        changed since (a reset).
+        None where that step took none (the per-step loop, a failed check), where :meth:`forward`,
+        :meth:`set_state` or :meth:`reset` ran since, or where the time has changed.
 
-        For the caller that runs right after :meth:`step`, before anything changes the state (FishTask's
-        ``after_step``, which dm_control calls next): a state edited in between at the same time is not
-        seen.
+        For the caller that runs right after :meth:`step` (FishTask's ``after_step``, which dm_control
+        calls next): ``qpos`` written in between without a ``forward`` is not seen (nor would
+        :meth:`readout` see it in the positions and rotations, which ``forward`` computes).
         """
         stepped, self._stepped = self._stepped, None
         if stepped is None or stepped[1] != self.mj_data.time:
