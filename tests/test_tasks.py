@@ -954,6 +954,32 @@ def test_block_stepper_reads_mujocos_warning_counts():
     assert (d.warning.number != counts).sum() == 1
 
 
+def test_block_stepper_step_read_equals_step_then_read():
+    """step_read's read-outs are the StateReader's of the state step() leaves, bit for bit; a reader of
+    another MjData is refused at construction and step_read without a reader is refused."""
+    from robofish_mj import model as fishmodel
+    from robofish_mj.native import block
+
+    if not block.available():
+        pytest.skip("numba missing")
+    m = fishmodel.load()
+    ids = fishmodel.ids(m)
+    d1, d2 = mujoco.MjData(m), mujoco.MjData(m)
+    for d in (d1, d2):
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+    rows = np.tile(np.linspace(-0.3, 0.3, m.nu), (5, 1))
+    with pytest.raises(ValueError, match="same MjData"):
+        block.BlockStepper(m, d1, np.arange(m.nu), block.StateReader(m, d2, ids))
+    with pytest.raises(ValueError, match="built with a reader"):
+        block.BlockStepper(m, d1, np.arange(m.nu)).step_read(rows, split=False)
+    both = block.BlockStepper(m, d1, np.arange(m.nu), block.StateReader(m, d1, ids))
+    before = block.StateReader(m, d1, ids).read()
+    k, flat = both.step_read(rows, split=False)
+    assert block.BlockStepper(m, d2, np.arange(m.nu)).step(rows, split=False) == k == 5
+    np.testing.assert_array_equal(flat, block.StateReader(m, d2, ids).read())
+    assert d1.time == d2.time and not np.array_equal(flat, before)  # the read-outs are of the stepped state
+
+
 def test_plan_follows_a_timestep_changed_mid_episode():
     """A time step changed between control steps is planned with: the phase advances by 2 pi f dt per
     physics step at the new dt (dm_control keeps its 10 physics steps per action)."""

@@ -186,11 +186,13 @@ class BlockStepper:
     Args:
         model, data: the MjModel and MjData to step.
         actuators: the actuator ids each row's columns hold, (nact,).
+        reader: the :class:`StateReader` of the same data whose read-outs :meth:`step_read` takes
+            (None: :meth:`step` only).
     """
 
     _words = None  # (mjcb_control, mjcb_passive) ctypes views, shared
 
-    def __init__(self, model, data, actuators):
+    def __init__(self, model, data, actuators, reader: "StateReader | None" = None):
         from ..plant import MAX_QVEL
 
         _ffi.require()
@@ -204,19 +206,20 @@ class BlockStepper:
             [len(data.warning.number), model.nq, model.nv, acts.size], acts]).astype(np.int64)
         self.nact = acts.size
         self.warnings = np.zeros(len(data.warning.number), dtype=np.int32)  # warning counts before the last call
-        self._half_arena = data.narena // 2  # bytes (the arena's size is fixed for an MjData)
         self._io = np.array([0.0, MAX_QVEL, 0.0, 0.0])  # step_read's out: [split, max_qvel], then out
         self.out = self._io[2:]  # [d.time before the last step taken (s), 1.0 if the quick check passed]
-        self._read_cfg = None  # (step_read's cfg, the StateReader it holds)
+        if reader is not None and reader.cfg[1] != data._address:
+            raise ValueError("reader must read the data this stepper steps (a StateReader of the same MjData)")
+        self._read_cfg = None if reader is None else np.concatenate([self.cfg, reader.cfg])  # step_read's cfg
         if BlockStepper._words is None:
             BlockStepper._words = _callback_words()
 
     def usable(self) -> bool:
         """True where :meth:`step` may run: no control or passive callback installed through the
         bindings' Python trampoline (it needs their error handling) and MuJoCo's arena at most half used
-        so far (``maxuse_arena``, as :func:`arena_headroom`). The callbacks are checked in full when their
+        so far (:func:`arena_headroom`). The callbacks are checked in full when their
         addresses change."""
-        if self.data.maxuse_arena > self._half_arena:
+        if not arena_headroom(self.data):
             return False
         control, passive = self._words
         key = (control.value, passive.value)
@@ -244,20 +247,17 @@ class BlockStepper:
         self._check_rows(rows)
         return step_rows(self.cfg, rows, 1 if split else 0, self._io[1], self.out, self.warnings)
 
-    def step_read(self, rows: np.ndarray, reader: "StateReader", *, split: bool) -> tuple[int, np.ndarray | None]:
-        """:meth:`step`, and the read-outs of the state it leaves (``reader``'s, of the same data) in the
-        same native call (:func:`step_read`): (as :meth:`step`, a fresh (READ_SIZE,) array, or None where
-        a step was reset or the quick check failed). ``out`` and ``warnings`` as after :meth:`step`."""
+    def step_read(self, rows: np.ndarray, *, split: bool) -> tuple[int, np.ndarray | None]:
+        """:meth:`step`, and the read-outs of the state it leaves (the ``reader``'s) in the same native
+        call (:func:`step_read`): (as :meth:`step`, a fresh (READ_SIZE,) array, or None where a step was
+        reset or the quick check failed). ``out`` and ``warnings`` as after :meth:`step`."""
         self._check_rows(rows)
-        cfg = self._read_cfg
-        if cfg is None or cfg[1] is not reader:
-            if reader.cfg[1] != self.cfg[1]:
-                raise ValueError("reader must read the data this stepper steps (a StateReader of the same MjData)")
-            cfg = self._read_cfg = (np.concatenate([self.cfg, reader.cfg]), reader)
+        if self._read_cfg is None:
+            raise ValueError("step_read needs the stepper built with a reader (BlockStepper(..., reader=...))")
         io = self._io
         io[0] = 1.0 if split else 0.0
         flat = np.empty(READ_SIZE)
-        k = step_read(cfg[0], rows, io, self.warnings, flat)
+        k = step_read(self._read_cfg, rows, io, self.warnings, flat)
         return k, (flat if k > 0 and io[3] == 1.0 else None)
 
 

@@ -165,7 +165,6 @@ class _PlanSetup(NamedTuple):
     tail: np.ndarray  # tail actuator ids (servos, then motors)
     ballast: np.ndarray  # ballast actuator ids
     full: bool  # whether tail and ballast cover every actuator (no held rows to copy)
-    nstep: int  # physics steps per control step
     drive: object  # the TailDrive
     consts: np.ndarray  # [dt (s), ramp time (s), TailDrive.split_args], as _plan_kernel takes them
     packed: np.ndarray  # the drive's cos, sin, bias_gain, rate_gain stacked, as _plan_kernel takes them
@@ -347,7 +346,7 @@ class FishTask(base.Task):
         setup = self._plan_cols
         if setup is None or setup.data is not d or setup.opt.timestep != setup.consts[0]:  # new data, or dt changed
             setup = self._plan_cols = self._plan_setup(physics)
-        _, ctrl, tail, ballast, full, n, drive, consts, packed, pcols, _, plan, phases = setup
+        _, ctrl, tail, ballast, full, drive, consts, packed, pcols, _, plan, phases = setup
         if not full:  # the rows' other actuators hold their ctrl
             plan[:] = ctrl
         if _plan_native is not None and self.native_plan:
@@ -357,7 +356,8 @@ class FishTask(base.Task):
             bias, dt = float(a[1]), consts[0]
             f, amp = drive.split(float(a[0]), bias)
             self._omega = omega = 2.0 * math.pi * f
-            self._phases, rows = _plan_numpy(drive, self._phase, omega * dt, d.time, dt, omega, amp, bias, n)
+            self._phases, rows = _plan_numpy(drive, self._phase, omega * dt, d.time, dt, omega, amp, bias,
+                                             plan.shape[0])
             plan[:, tail] = rows
             plan[:, ballast] = a[2:4]
             ctrl[ballast] = a[2:4]
@@ -375,7 +375,7 @@ class FishTask(base.Task):
         packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
         cols = np.concatenate([[drive.cos.shape[0], tail.size], tail, ballast]).astype(np.int64)
         n = substeps(dt)
-        return _PlanSetup(d, d.ctrl, tail, ballast, full, n, drive, consts, packed, cols, m.opt, np.empty((n, m.nu)),
+        return _PlanSetup(d, d.ctrl, tail, ballast, full, drive, consts, packed, cols, m.opt, np.empty((n, m.nu)),
                           np.empty(n))
 
     def _tail_drive(self, physics):

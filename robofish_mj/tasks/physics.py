@@ -195,7 +195,7 @@ class Physics(dm_mujoco.Physics):
         """The per-step loop: hook, then one physics step, nstep times, checked as a whole."""
         m, d = self.model.ptr, self.data.ptr
         dt = m.opt.timestep
-        split = self.legacy_step and self.model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4.value
+        split = self.legacy_step and self.model.opt.integrator != _RK4
         with self.check_invalid_state():
             for _ in range(nstep):
                 hook(self)
@@ -224,7 +224,8 @@ class Physics(dm_mujoco.Physics):
             from ..native.block import BlockStepper
 
             m = self.mj_model
-            b = self._block = BlockStepper(m, self.mj_data, np.arange(m.nu))
+            reader = self._reader if self._reader is not None else self._native_reader()
+            b = self._block = BlockStepper(m, self.mj_data, np.arange(m.nu), reader)
         return b
 
     def forward(self) -> None:
@@ -261,9 +262,8 @@ class Physics(dm_mujoco.Physics):
         legacy = self.legacy_step
         if legacy and stepper.opt.integrator == _RK4:
             return False
-        reader = self._reader if self._reader is not None else self._native_reader()
         t0 = stepper.data.time
-        k, flat = stepper.step_read(rows, reader, split=legacy)
+        k, flat = stepper.step_read(rows, split=legacy)
         plan.substep_advance(self, abs(k))
         h = self._hydro
         if flat is not None and (h is None or h.error is None):
@@ -329,12 +329,10 @@ class Physics(dm_mujoco.Physics):
     def readout(self) -> Readout:
         """All common read-outs of the current state at once (:class:`Readout`), from precomputed
         indices; the same values as the methods below (which a task may cache per control step)."""
-        h = self._hydro
-        fin = h.last[6] if h is not None else 0.0
         reader = self._reader if self._reader is not None else self._native_reader()
         if reader is False:
-            return self._state.read(self.data.ptr, fin)
-        return Readout.from_flat(reader.read(), fin)
+            return self._state.read(self.data.ptr, self.fin_thrust())
+        return Readout.from_flat(reader.read(), self.fin_thrust())
 
     def step_readout(self) -> Readout | None:
         """:meth:`readout` of the state the last :meth:`step` left, taken inside its native call, once;
@@ -348,8 +346,7 @@ class Physics(dm_mujoco.Physics):
         stepped, self._stepped = self._stepped, None
         if stepped is None or stepped[1] != self.mj_data.time:
             return None
-        h = self._hydro
-        return Readout.from_flat(stepped[0], h.last[6] if h is not None else 0.0)
+        return Readout.from_flat(stepped[0], self.fin_thrust())
 
     def _native_reader(self):
         """The native.block.StateReader of this model / data (the compiled FishState.read), or False
