@@ -221,7 +221,8 @@ class FishState:
         sd = np.atleast_2d(np.asarray(sensordata, dtype=float))
         col = self._sensor_columns
         q = sd[:, col["head_quat"]]
-        # mju_quat2Mat's entries, in its order of operations, of the rows the zyx angles need
+        # mju_quat2Mat's entries, in its order of operations, of the rows the zyx angles need (equal to
+        # MuJoCo's xmat to an ulp: its build may fuse the multiply-adds on some CPUs)
         q00, q11, q22, q33 = q[:, 0] * q[:, 0], q[:, 1] * q[:, 1], q[:, 2] * q[:, 2], q[:, 3] * q[:, 3]
         r00 = q00 + q11 - q22 - q33
         r10 = 2 * (q[:, 1] * q[:, 2] + q[:, 0] * q[:, 3])

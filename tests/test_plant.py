@@ -57,7 +57,10 @@ def test_readout_is_the_named_readers(fish_model):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_sensors_read_what_the_readers_compute(fish_model, seed):
     """The MJCF sensors (cb_pos, head_quat, head_vel, head_gyro, tail_tip) read out in NED equal the
-    kinematic readers to the bit, at a random tilted, moving, bent pose, one row or many at once."""
+    kinematic readers to the bit, at a random tilted, moving, bent pose, one row or many at once. The
+    angles agree to 1e-15 rad: from_sensors rebuilds the rotation from head_quat in mju_quat2Mat's order,
+    but MuJoCo's own build of it may fuse multiply-adds on some CPUs (an AMD EPYC gives xmat[8] one ulp
+    off the plain order, 5.6e-17 rad in roll)."""
     m = fish_model
     d = mujoco.MjData(m)
     st = plant.FishState(m)
@@ -71,7 +74,7 @@ def test_sensors_read_what_the_readers_compute(fish_model, seed):
     s = st.from_sensors(np.stack([d.sensordata, d.sensordata]))
     assert s.position.shape == (2, 3) and s.velocity.shape == (2, 6)
     np.testing.assert_array_equal(s.position[1], st.position_ned(d))
-    np.testing.assert_array_equal(s.euler[1], st.euler_ned(d))
+    np.testing.assert_allclose(s.euler[1], st.euler_ned(d), rtol=0, atol=1e-15)
     np.testing.assert_array_equal(s.velocity[1], st.velocity_body(d))
     np.testing.assert_array_equal(s.tail_tip[1], st.tail_tip_ned(d))
     assert abs(s.euler[1, 0]) > 1e-3 and abs(s.euler[1, 1]) > 1e-3  # a tilted pose: every angle is exercised
