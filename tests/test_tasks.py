@@ -1018,3 +1018,43 @@ def test_block_step_needs_arena_headroom():
         assert stepper.usable()
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("name,method", [("heading", "_heading_error"), ("dive", "_attitude_errors"),
+                                         ("track_p2", "_path_errors")])
+def test_task_errors_are_computed_once_per_control_step(name, method):
+    """The reward and the observation of one control step share the task's errors (per_readout): one
+    evaluation per env.step, of the state the step left; outside a step, and after the state is edited
+    (then forward), they are computed afresh; another compute in between is not confused with them."""
+    env = tasks.load(name, task_kwargs(name), {"time_limit": 1.0})
+    try:
+        task, ph = env.task, env.physics
+        inner, calls = getattr(task, method), []
+
+        def counted(physics, r):
+            calls.append(r)
+            return inner(physics, r)
+
+        setattr(task, method, counted)
+        env.reset()  # its observation: one evaluation
+        assert len(calls) == 1
+        calls.clear()
+        for k in range(1, 6):
+            env.step(np.array([1.0, 0.3, 0.002, -0.001]))
+            assert len(calls) == k  # the reward's evaluation serves the observation
+        ravel = lambda v: np.concatenate([np.ravel(x) for x in v]) if isinstance(v, tuple) else np.ravel(v)
+        held = ravel(task.per_readout(ph, counted))
+        assert len(calls) == 6  # outside a step: a fresh read-out
+        np.testing.assert_array_equal(held, ravel(inner(ph, ph.readout())))
+        ph.data.qpos[0] += 0.1  # 10 cm north
+        ph.data.qpos[3:7] = [np.cos(0.1), 0.0, np.sin(0.1), 0.0]  # and a pitch of about 11 degrees
+        ph.forward()
+        moved = ravel(task.per_readout(ph, counted))
+        assert len(calls) == 7 and not np.array_equal(moved, held)
+        np.testing.assert_array_equal(moved, ravel(inner(ph, ph.readout())))
+        task.after_step(ph)  # a read-out held, as between a step and its observation
+        assert task.per_readout(ph, lambda physics, r: "other") == "other"
+        np.testing.assert_array_equal(ravel(task.per_readout(ph, counted)), moved)
+        assert len(calls) == 8
+    finally:
+        env.close()

@@ -249,6 +249,7 @@ class FishTask(base.Task):
         self._omega = 0.0  # phase rate of the current command (rad/s)
         self._spec = None
         self._readout = None  # physics.readout() of the state after the current control step (see after_step)
+        self._memo = None  # (Readout, compute, value): per_readout's last value, shared by reward and observation
         self._drive_cache = None  # (params, TailDrive): tail_drive's lru_cache hashes the whole FishParams
         self._plan_cols = None  # _PlanSetup: what planning needs besides the command
         self.initial_position = np.zeros(3)  # NED m, after noise (set each episode)
@@ -443,6 +444,16 @@ class FishTask(base.Task):
         if r is None:
             r = physics.readout()
         return r
+
+    def per_readout(self, physics, compute):
+        """``compute(physics, readout)`` of :meth:`readout`'s read-outs, computed once per read-out: the
+        reward and the observation of one control step share it (the task's errors). The value must not
+        be edited. One value is kept: another ``compute`` in between is computed afresh."""
+        r = self.readout(physics)
+        memo = self._memo
+        if memo is None or memo[0] is not r or memo[1] != compute:  # the memo holds r: a new read-out is a new object
+            memo = self._memo = (r, compute, compute(physics, r))
+        return memo[2]
 
     def get_observation(self, physics) -> OrderedDict:
         """Common read-outs (NED, SI) then the task's own; every entry a finite float64 array."""

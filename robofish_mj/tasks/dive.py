@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 
+import numpy as np
 
 from ..control.guidance import wrap_angle
 from ..params import FishParams
@@ -29,6 +30,7 @@ TILT_LIMIT = math.radians(45.0)  # rad, largest target
 TIME_LIMIT = 40.0  # s
 TILT_BOUND = math.radians(2.0)  # rad, full-reward half-band
 TILT_MARGIN = math.radians(15.0)  # rad
+_TILT_REWARD = dict(bounds=(-TILT_BOUND, TILT_BOUND), margin=TILT_MARGIN, value_at_margin=0.1)  # tolerance's
 
 
 class Dive(FishTask):
@@ -59,19 +61,26 @@ class Dive(FishTask):
         super().initialize_episode(physics)
 
     def attitude_error(self, physics) -> list[float]:
-        roll, pitch, _ = self.readout(physics).euler
-        return [float(self.target_pitch - pitch), float(wrap_angle(self.target_roll - roll))]
+        """[target pitch - pitch, wrap(target roll - roll)] (rad)."""
+        return self._errors(physics).tolist()
+
+    def _errors(self, physics) -> np.ndarray:
+        """attitude_error as a (2,) array, once per read-out (``per_readout``); not to be edited."""
+        return self.per_readout(physics, self._attitude_errors)
+
+    def _attitude_errors(self, physics, r) -> np.ndarray:
+        roll, pitch, _ = r.euler.tolist()
+        return np.array([self.target_pitch - pitch, wrap_angle(self.target_roll - roll)])
 
     def task_observations(self, physics) -> OrderedDict:
         out = OrderedDict()
-        out["target_attitude"] = [self.target_pitch, self.target_roll]  # get_observation makes arrays of them
-        out["attitude_error"] = self.attitude_error(physics)
+        out["target_attitude"] = np.array([self.target_pitch, self.target_roll])
+        out["attitude_error"] = self._errors(physics).copy()
         return out
 
     def get_reward(self, physics) -> float:
-        ep, er = self.attitude_error(physics)
-        kw = dict(bounds=(-TILT_BOUND, TILT_BOUND), margin=TILT_MARGIN, value_at_margin=0.1)
-        return float(tolerance(ep, **kw) * tolerance(er, **kw))
+        ep, er = self._errors(physics).tolist()
+        return float(tolerance(ep, **_TILT_REWARD) * tolerance(er, **_TILT_REWARD))
 
 
 @SUITE.add("setpoint")

@@ -52,7 +52,11 @@ class Heading(FishTask):
         super().initialize_episode(physics)
 
     def heading_error(self, physics) -> float:
-        return float(wrap_angle(self.target_heading - self.readout(physics).euler[2]))
+        """wrap(target heading - yaw) (rad), once per read-out (``per_readout``)."""
+        return self.per_readout(physics, self._heading_error)
+
+    def _heading_error(self, physics, r) -> float:
+        return float(wrap_angle(self.target_heading - float(r.euler[2])))
 
     def task_observations(self, physics) -> OrderedDict:
         out = OrderedDict()

@@ -160,22 +160,29 @@ class Track(FishTask):
 
     def path_error(self, physics) -> np.ndarray:
         """reference - position (NED, m), (3,)."""
-        return self._path_at(physics)[0] - self.readout(physics).position
+        return self._errors(physics)[2].copy()
+
+    def _errors(self, physics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(reference, reference velocity, path error = reference - position) (NED, m, m/s, m) of the
+        present read-out, once per read-out (``per_readout``); read-only."""
+        return self.per_readout(physics, self._path_errors)
+
+    def _path_errors(self, physics, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ref, vel = self._path_at(physics)
+        return ref, vel, ref - r.position
 
     def task_observations(self, physics) -> OrderedDict:
-        ref, vel = self._path_at(physics)
-        r = self.readout(physics)
-        err = ref - r.position
-        to_body = r.rotation.T  # earth NED -> body (forward, starboard, down)
+        ref, vel, err = self._errors(physics)
+        to_body = self.readout(physics).rotation  # v.dot(R) = R^T v, earth NED -> body (forward, starboard, down)
         out = OrderedDict()
         out["reference"] = ref.copy()
-        out["path_error"] = err
-        out["path_error_body"] = to_body @ err
-        out["reference_velocity_body"] = to_body @ vel
+        out["path_error"] = err.copy()
+        out["path_error_body"] = err.dot(to_body)
+        out["reference_velocity_body"] = vel.dot(to_body)
         return out
 
     def get_reward(self, physics) -> float:
-        err = self.path_error(physics)
+        err = self._errors(physics)[2]
         e = math.sqrt(err.dot(err))  # = np.linalg.norm's sum of squares, to the bit
         return tolerance(e, bounds=(0.0, ERROR_BOUND), margin=ERROR_MARGIN, value_at_margin=0.1)
 
