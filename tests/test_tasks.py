@@ -1020,7 +1020,7 @@ def test_block_step_needs_arena_headroom():
         env.close()
 
 
-@pytest.mark.parametrize("name,method", [("heading", "_heading_error"), ("dive", "_attitude_errors"),
+@pytest.mark.parametrize("name,method", [("heading", "_heading_error"), ("dive", "_attitude_error"),
                                          ("track_p2", "_path_errors")])
 def test_task_errors_are_computed_once_per_control_step(name, method):
     """The reward and the observation of one control step share the task's errors (per_readout): one
@@ -1058,3 +1058,29 @@ def test_task_errors_are_computed_once_per_control_step(name, method):
         assert len(calls) == 8
     finally:
         env.close()
+
+
+def test_targets_changed_between_steps_show_in_the_next_observation():
+    """A target set between env.step calls is the one the next step's reward and errors use: heading_error
+    = wrap(target - yaw) and attitude_error = target - [pitch, roll] of the observed angles, to the bit."""
+    from robofish_mj.control.guidance import wrap_angle
+
+    for name in ("heading", "dive"):
+        env = tasks.load(name, task_kwargs(name), {"time_limit": 1.0})
+        try:
+            env.reset()
+            env.step(np.array([1.0, 0.2, 0.001, 0.001]))
+            if name == "heading":
+                env.task.target_heading = 1.0
+            else:
+                env.task.target_pitch, env.task.target_roll = 0.3, -0.2
+            o = env.step(np.array([1.0, 0.2, 0.001, 0.001])).observation
+            roll, pitch, yaw = o["euler"].tolist()
+            if name == "heading":
+                assert o["target_heading"][0] == 1.0
+                assert o["heading_error"][0] == wrap_angle(1.0 - yaw)
+            else:
+                np.testing.assert_array_equal(o["target_attitude"], [0.3, -0.2])
+                np.testing.assert_array_equal(o["attitude_error"], [0.3 - pitch, wrap_angle(-0.2 - roll)])
+        finally:
+            env.close()

@@ -249,7 +249,7 @@ class FishTask(base.Task):
         self._omega = 0.0  # phase rate of the current command (rad/s)
         self._spec = None
         self._readout = None  # physics.readout() of the state after the current control step (see after_step)
-        self._memo = None  # (Readout, compute, value): per_readout's last value, shared by reward and observation
+        self._readout_memo = None  # (Readout, compute, value): per_readout's value for the held read-out
         self._drive_cache = None  # (params, TailDrive): tail_drive's lru_cache hashes the whole FishParams
         self._plan_cols = None  # _PlanSetup: what planning needs besides the command
         self.initial_position = np.zeros(3)  # NED m, after noise (set each episode)
@@ -292,7 +292,7 @@ class FishTask(base.Task):
             physics.substep_plan = None
             d.ctrl[:] = 0.0
         super().initialize_episode(physics)  # dm_control's calls after_step, before the reset's forward:
-        self._readout = None  # nothing read here is kept
+        self._readout = self._readout_memo = None  # nothing read here is kept
 
     # --- actions ----------------------------------------------------------------
     def action_spec(self, physics):
@@ -446,13 +446,17 @@ class FishTask(base.Task):
         return r
 
     def per_readout(self, physics, compute):
-        """``compute(physics, readout)`` of :meth:`readout`'s read-outs, computed once per read-out: the
-        reward and the observation of one control step share it (the task's errors). The value must not
-        be edited. One value is kept: another ``compute`` in between is computed afresh."""
-        r = self.readout(physics)
-        memo = self._memo
-        if memo is None or memo[0] is not r or memo[1] != compute:  # the memo holds r: a new read-out is a new object
-            memo = self._memo = (r, compute, compute(physics, r))
+        """``compute(physics, readout)`` of :meth:`readout`'s read-outs, computed once for the read-out
+        held from ``after_step`` to the end of ``get_observation``: the reward and the observation of one
+        control step share it (the task's errors). Task attributes (targets) are read once per control
+        step; outside that span, and for another ``compute`` in between, it is computed afresh. The
+        value must not be edited."""
+        r = self._readout
+        if r is None:  # no read-out held: a fresh one, nothing kept
+            return compute(physics, physics.readout())
+        memo = self._readout_memo
+        if memo is None or memo[0] is not r or memo[1] != compute:
+            memo = self._readout_memo = (r, compute, compute(physics, r))
         return memo[2]
 
     def get_observation(self, physics) -> OrderedDict:
@@ -468,7 +472,7 @@ class FishTask(base.Task):
         for k, v in self.task_observations(physics).items():
             out[k] = v if type(v) is np.ndarray and v.ndim == 1 and v.dtype == np.float64 \
                 else np.asarray(v, dtype=np.float64).reshape(-1)
-        self._readout = None  # the control step's read-outs are used up: later calls read the state afresh
+        self._readout = self._readout_memo = None  # used up: later calls read the state afresh
         return out
 
     def get_termination(self, physics):

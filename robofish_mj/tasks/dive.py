@@ -61,25 +61,21 @@ class Dive(FishTask):
         super().initialize_episode(physics)
 
     def attitude_error(self, physics) -> list[float]:
-        """[target pitch - pitch, wrap(target roll - roll)] (rad)."""
-        return self._errors(physics).tolist()
+        """[target pitch - pitch, wrap(target roll - roll)] (rad), once per control step (``per_readout``)."""
+        return list(self.per_readout(physics, self._attitude_error))
 
-    def _errors(self, physics) -> np.ndarray:
-        """attitude_error as a (2,) array, once per read-out (``per_readout``); not to be edited."""
-        return self.per_readout(physics, self._attitude_errors)
-
-    def _attitude_errors(self, physics, r) -> np.ndarray:
+    def _attitude_error(self, physics, r) -> tuple[float, float]:
         roll, pitch, _ = r.euler.tolist()
-        return np.array([self.target_pitch - pitch, wrap_angle(self.target_roll - roll)])
+        return self.target_pitch - pitch, wrap_angle(self.target_roll - roll)
 
     def task_observations(self, physics) -> OrderedDict:
         out = OrderedDict()
         out["target_attitude"] = np.array([self.target_pitch, self.target_roll])
-        out["attitude_error"] = self._errors(physics).copy()
+        out["attitude_error"] = np.array(self.attitude_error(physics))
         return out
 
     def get_reward(self, physics) -> float:
-        ep, er = self._errors(physics).tolist()
+        ep, er = self.attitude_error(physics)
         return float(tolerance(ep, **_TILT_REWARD) * tolerance(er, **_TILT_REWARD))
 
 

@@ -95,7 +95,7 @@ class Track(FishTask):
         self.random_paths = path is None
         self.duration = float(duration) if path is None else path.duration  # s
         self._table = None  # [path, times (K,) s, positions (K, 3) m, velocities (K, 3) m/s, last index read]
-        self._memo = None  # (path, t, position, velocity) of the last time evaluated off the table
+        self._path_memo = None  # (path, t, position, velocity) of the last time evaluated off the table
         super().__init__(**kwargs)
         self.path = path if path is not None else paths.random_path(self.random, duration=self.duration)
 
@@ -128,7 +128,7 @@ class Track(FishTask):
         tab = self._table
         if tab is not None and tab[0] is self.path and tab[1][0] <= t <= tab[1][-1]:
             times, last = tab[1], tab[4]
-            if times[last] != t:  # not this control step's second read (reward, then observation)
+            if times[last] != t:  # a new control step's time (not one read again)
                 i = last + 1
                 if not (i < times.size and times[i] == t):
                     i = int(np.searchsorted(times, t))
@@ -146,9 +146,9 @@ class Track(FishTask):
 
     def _path_alone(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(path.position(t), path.velocity(t)), read-only, kept for the last t."""
-        memo = self._memo
+        memo = self._path_memo
         if memo is None or memo[0] is not self.path or memo[1] != t:
-            memo = self._memo = (self.path, t, *self._evaluate(t))
+            memo = self._path_memo = (self.path, t, *self._evaluate(t))
         return memo[2], memo[3]
 
     def _evaluate(self, t) -> tuple[np.ndarray, np.ndarray]:
@@ -163,13 +163,15 @@ class Track(FishTask):
         return self._errors(physics)[2].copy()
 
     def _errors(self, physics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(reference, reference velocity, path error = reference - position) (NED, m, m/s, m) of the
-        present read-out, once per read-out (``per_readout``); read-only."""
+        """(reference, reference velocity, path error = reference - position) (NED, m, m/s, m), read-only,
+        once per control step (``per_readout``)."""
         return self.per_readout(physics, self._path_errors)
 
     def _path_errors(self, physics, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ref, vel = self._path_at(physics)
-        return ref, vel, ref - r.position
+        err = ref - r.position
+        err.setflags(write=False)
+        return ref, vel, err
 
     def task_observations(self, physics) -> OrderedDict:
         ref, vel, err = self._errors(physics)
@@ -182,7 +184,7 @@ class Track(FishTask):
         return out
 
     def get_reward(self, physics) -> float:
-        err = self._errors(physics)[2]
+        err = self.path_error(physics)
         e = math.sqrt(err.dot(err))  # = np.linalg.norm's sum of squares, to the bit
         return tolerance(e, bounds=(0.0, ERROR_BOUND), margin=ERROR_MARGIN, value_at_margin=0.1)
 
