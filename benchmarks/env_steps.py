@@ -37,41 +37,36 @@ import mujoco
 import numpy as np
 
 from robofish_mj import tasks
-from robofish_mj.commands.bench import (block_time, env_load, env_record, env_time,  # robofish bench's
-                                        interleaved_time, loop_time)
+from robofish_mj.commands.bench import env_load, env_rounds, env_setup, loop_time  # robofish bench's
+
 
 def measure(name: str, seconds: float, repeats: int, *, legacy: bool = True, autopilot: bool = False) -> dict:
     env = env_load(name, seconds, legacy_step=legacy)
-    m = env.physics.model.ptr
-    n_sub = int(round(env.control_timestep() / m.opt.timestep))
-    nsteps = int(round(seconds / env.control_timestep()))
-    data0, plan = env_record(env, nsteps)
+    setup = env_setup(env, seconds)
+    m, n_sub, nsteps, data0, plan = setup
     # the recorded rows reproduce the env's trajectory (same physics work in every row)
     d = copy.copy(data0)
     for row in plan:
         d.ctrl[:] = row
         mujoco.mj_step(m, d)
     same = bool(np.allclose(d.qpos, env.physics.data.ptr.qpos, atol=1e-9))
-    rounds = []
-    for _ in range(repeats):
-        r = {"env": env_time(env, nsteps), "loop": loop_time(m, data0, plan)}
-        r["block"] = block_time(m, data0, plan, n_sub)
-        r["interleaved"] = interleaved_time(env, m, data0, plan, n_sub)
-        if autopilot:
-            ap = env_load(name, seconds, legacy_step=legacy)
-            try:
-                out = tasks.run(ap, tasks.autopilot_policy(ap))
-                r["autopilot"] = (out.wall_time_s * nsteps / (len(out.t) - 1), math.nan)
-            finally:
-                ap.close()
-        rounds.append(r)
+
+    def autopilot_round(r: dict) -> None:
+        ap = env_load(name, seconds, legacy_step=legacy)
+        try:
+            out = tasks.run(ap, tasks.autopilot_policy(ap))
+            r["autopilot"] = (out.wall_time_s * nsteps / (len(out.t) - 1), math.nan)
+        finally:
+            ap.close()
+
+    rounds = env_rounds(env, setup, repeats, autopilot_round if autopilot else None)
     native = bool(env.physics.hydro.native)
     env.close()
     bare = statistics.median(loop_time(m, data0, plan).wall for _ in range(repeats))
-    med = {k: statistics.median(r[k][0] for r in rounds) for k in rounds[0] if k != "interleaved"}
+    med = {k: statistics.median(r[k][0] for r in rounds) for k in rounds[0] if k != "turns"}
     ratio = {k: statistics.median(r[k][0] / r["env"][0] for r in rounds) for k in ("loop", "block")}
     ratio_cpu = {k: statistics.median(r[k][1] / r["env"][1] for r in rounds) for k in ("loop", "block")}
-    inter = [r["interleaved"][1][0] / r["interleaved"][0][0] for r in rounds]  # block / env, wall
+    inter = [r["turns"][1][0] / r["turns"][0][0] for r in rounds]  # block / env, wall
     return dict(task=name, seconds=seconds, repeats=repeats, n_sub=n_sub, nsteps=nsteps, dt=m.opt.timestep,
                 native=native, legacy_step=legacy, same_trajectory=same, wall=med, bare_wall=bare,
                 ratio_to_loop=ratio["loop"], ratio_to_block=ratio["block"], rounds_to_block=[

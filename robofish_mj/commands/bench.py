@@ -288,6 +288,45 @@ def interleaved_time(env, m, data0, plan: np.ndarray, n_sub: int, chunk: int = 1
     return Clocks(spent[0], spent[1]), Clocks(spent[2], spent[3])
 
 
+class EnvSetup(NamedTuple):
+    """What the env's timings share: the model, physics steps per control step, control steps per
+    episode, and the recorded episode (:func:`env_record`)."""
+
+    m: object
+    n_sub: int
+    nsteps: int
+    data0: object
+    plan: np.ndarray
+
+
+def env_setup(env, seconds: float) -> EnvSetup:
+    """:class:`EnvSetup` of ``seconds`` of ``env``: one episode of ``ENV_ACTION`` recorded."""
+    m = env.physics.model.ptr
+    n_sub = int(round(env.control_timestep() / m.opt.timestep))
+    nsteps = int(round(seconds / env.control_timestep()))
+    return EnvSetup(m, n_sub, nsteps, *env_record(env, nsteps))
+
+
+def env_rounds(env, setup: EnvSetup, repeats: int, extra=None) -> list[dict]:
+    """``repeats`` alternating rounds of the env and its physics alone: per round, Clocks of
+    ``"env"`` (:func:`env_time`) and ``"loop"`` (:func:`loop_time`), and where numba imports ``"block"``
+    (:func:`block_time`) and ``"turns"`` ((env, block) of :func:`interleaved_time`); ``extra(round)``
+    may add its own entries."""
+    from .. import native
+
+    m, n_sub, nsteps, data0, plan = setup
+    rounds = []
+    for _ in range(max(1, int(repeats))):
+        r = {"env": env_time(env, nsteps), "loop": loop_time(m, data0, plan)}
+        if native.available():
+            r["block"] = block_time(m, data0, plan, n_sub)
+            r["turns"] = interleaved_time(env, m, data0, plan, n_sub)
+        if extra is not None:
+            extra(r)
+        rounds.append(r)
+    return rounds
+
+
 def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict:
     """The dm-control env's step rate with a fixed action against its physics' own.
 
@@ -295,39 +334,30 @@ def env_rate(task: str = "swim", seconds: float = 3.0, repeats: int = 3) -> dict
     same model, hydrodynamics and control rows, from the state of the recording's reset (the env's
     own resets draw their start afresh, a few mm away: the same work), for the same
     simulated time, once in a Python loop of ``mj_step`` and once as one ``native.block.step_rows``
-    call per control step (``block``: the env's own stepper without the env). Rounds alternate; medians
-    of the per-round ratios env / physics (= physics time / env time, the same simulated time), by the
-    wall clock (``ratio``) and by this thread's CPU clock (``ratio_cpu``). ``turns``: env / ``block``
-    timed in turns of 10 control steps (:func:`interleaved_time`), the steadiest of the three.
+    call per control step (``block``: the env's own stepper without the env). Rounds alternate
+    (:func:`env_rounds`); medians of the per-round ratios env / physics (= physics time / env time,
+    the same simulated time), by the wall clock (``ratio``) and by this thread's CPU clock
+    (``ratio_cpu``). ``turns``: env / ``block`` timed in turns of 10 control steps
+    (:func:`interleaved_time`), the steadiest of the three.
     """
     import statistics
 
-    from .. import native
-
     env = env_load(task, seconds)
     try:
-        m = env.physics.model.ptr
-        n_sub = int(round(env.control_timestep() / m.opt.timestep))
-        nsteps = int(round(seconds / env.control_timestep()))
-        data0, plan = env_record(env, nsteps)
-        rounds, turns = [], []
-        for _ in range(max(1, int(repeats))):
-            r = {"env": env_time(env, nsteps), "loop": loop_time(m, data0, plan)}
-            if native.available():
-                r["block"] = block_time(m, data0, plan, n_sub)
-                turns.append(interleaved_time(env, m, data0, plan, n_sub))  # (env, block)
-            rounds.append(r)
+        setup = env_setup(env, seconds)
+        rounds = env_rounds(env, setup, repeats)
     finally:
         env.close()
+    nsteps, n_sub = setup.nsteps, setup.n_sub
     env_s = statistics.median(r["env"].wall for r in rounds)
-    kinds = [k for k in rounds[0] if k != "env"]
+    kinds = [k for k in rounds[0] if k not in ("env", "turns")]
     out = {"task": task, "sim_s": seconds, "n_sub": n_sub, "env_steps_per_s": nsteps / env_s,
            "physics_steps_per_s": {k: nsteps * n_sub / statistics.median(r[k].wall for r in rounds) for k in kinds}}
     out["ratio"] = {k: statistics.median(r[k].wall / r["env"].wall for r in rounds) for k in kinds}
     out["ratio_cpu"] = {k: statistics.median(r[k].cpu / r["env"].cpu for r in rounds) for k in kinds}
-    if turns:
-        out["ratio"]["turns"] = statistics.median(b.wall / e.wall for e, b in turns)
-        out["ratio_cpu"]["turns"] = statistics.median(b.cpu / e.cpu for e, b in turns)
+    if "turns" in rounds[0]:
+        out["ratio"]["turns"] = statistics.median(r["turns"][1].wall / r["turns"][0].wall for r in rounds)
+        out["ratio_cpu"]["turns"] = statistics.median(r["turns"][1].cpu / r["turns"][0].cpu for r in rounds)
     return out
 
 
