@@ -838,7 +838,7 @@ def test_track_path_table_equals_path(n_sub, time_limit):
             table = env.task._table
             if not builds or builds[-1] is not table:
                 builds.append(table)
-            hits += table[1][table[4]] == t  # read from the table, at d.time exactly
+            hits += table.times[table.last] == t  # read from the table, at d.time exactly
         steps = int(round(time_limit / env.control_timestep()))
         # its own control step: every step from the table, a second table after 256; n_sub 5: every
         # second step lands on the table's times (10 physics steps apart), the others are read alone
@@ -863,8 +863,8 @@ def test_track_path_table_stops_at_the_path_duration():
         for _ in range(30):
             o = env.step(np.array([1.0, 0.0, 0.0, 0.0])).observation
             np.testing.assert_allclose(o["reference"], f(env.physics.data.time), rtol=0, atol=1e-15)
-            times = env.task._table[1]
-            assert times.max() <= max(0.3, times[0])  # nothing past the end but the time asked for
+            times = env.task._table.times
+            assert max(times) <= max(0.3, times[0])  # nothing past the end but the time asked for
     finally:
         env.close()
 

@@ -22,6 +22,7 @@ The time limit defaults to the path's duration.
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 from collections import OrderedDict
@@ -39,6 +40,21 @@ __all__ = ["Track", "track", "track_p1", "track_p2", "resolve_path"]
 ERROR_BOUND = 0.05  # m, full-reward radius around the reference point
 ERROR_MARGIN = 0.5  # m
 TABLE_STEPS = 256  # control steps one table of path points covers (Track._path_at)
+
+
+class _PathTable:
+    """path(t) at a run of control-step times (``Track._path_at``), kept as Python floats and row views
+    for lookups without numpy scalars: times (K,) s, start / end = its first and last, pos and vel
+    the K read-only rows (NED m, m/s), last = the index read last."""
+
+    __slots__ = ("path", "times", "start", "end", "pos", "vel", "last")
+
+    def __init__(self, path, times: np.ndarray, pos: np.ndarray, vel: np.ndarray) -> None:
+        self.path = path
+        self.times = times.tolist()
+        self.start, self.end = self.times[0], self.times[-1]
+        self.pos, self.vel = list(pos), list(vel)  # views of read-only arrays: read-only
+        self.last = 0
 
 
 def _check_duration(duration) -> float:
@@ -94,7 +110,7 @@ class Track(FishTask):
             raise ValueError(f"path must be a robofish_mj.control.paths.Path or None, got {type(path).__name__}")
         self.random_paths = path is None
         self.duration = float(duration) if path is None else path.duration  # s
-        self._table = None  # [path, times (K,) s, positions (K, 3) m, velocities (K, 3) m/s, last index read]
+        self._table = None  # _PathTable of the coming control steps
         self._path_memo = None  # (path, t, position, velocity) of the last time evaluated off the table
         super().__init__(**kwargs)
         self.path = path if path is not None else paths.random_path(self.random, duration=self.duration)
@@ -126,23 +142,22 @@ class Track(FishTask):
         """
         t = physics.mj_data.time
         tab = self._table
-        if tab is not None and tab[0] is self.path and tab[1][0] <= t <= tab[1][-1]:
-            times, last = tab[1], tab[4]
+        if tab is not None and tab.path is self.path and tab.start <= t <= tab.end:
+            times, last = tab.times, tab.last
             if times[last] != t:  # a new control step's time (not one read again)
                 i = last + 1
-                if not (i < times.size and times[i] == t):
-                    i = int(np.searchsorted(times, t))
-                if not (i < times.size and times[i] == t):
-                    return self._path_alone(t)
-                tab[4] = last = i
-            return tab[2][last], tab[3][last]
+                if not (i < len(times) and times[i] == t):
+                    i = bisect.bisect_left(times, t)
+                    if not (i < len(times) and times[i] == t):
+                        return self._path_alone(t)
+                tab.last = last = i
+            return tab.pos[last], tab.vel[last]
         dt = physics.mj_model.opt.timestep
         n = substeps(dt)
         times = step_times(t, dt, TABLE_STEPS * n)[::n]
         times = times[times <= max(t, self.path.duration)]  # no time the path is not asked for anyway
-        pos, vel = self._evaluate(times)
-        self._table = [self.path, times, pos, vel, 0]
-        return pos[0], vel[0]
+        tab = self._table = _PathTable(self.path, times, *self._evaluate(times))
+        return tab.pos[0], tab.vel[0]
 
     def _path_alone(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(path.position(t), path.velocity(t)), read-only, kept for the last t."""
