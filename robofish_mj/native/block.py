@@ -138,19 +138,20 @@ if _ffi.numba is not None:
         return taken
 
     @numba.njit(cache=True, nogil=True)
-    def step_read(cfg, rows, out, warnings, flat):
+    def step_read(cfg, rows, out, warnings, vel, rn, flat):
         """:func:`step_rows`, then :func:`read_state` into flat (READ_SIZE,) where every step advanced
         the time and the state passed the quick check (``out[3] == 1.0``; else flat is not written): a
         control step's physics and its read-outs in one call.
 
         cfg: :func:`step_rows`'s cfg, then :func:`read_state`'s (:meth:`BlockStepper.step_read`); out (4,):
         [split (1.0: legacy_step order), max_qvel] read, then [d.time before the last step taken,
-        quick check passed] written (:func:`step_rows`'s out). Returns as :func:`step_rows`.
+        quick check passed] written (:func:`step_rows`'s out); vel (6,), rn (3, 3): read_state's scratch.
+        Returns as :func:`step_rows`.
         """
         n_step_cfg = 14 + cfg[13]
         taken = step_rows(cfg[:n_step_cfg], rows, 1 if out[0] == 1.0 else 0, out[1], out[2:], warnings)
         if taken > 0 and out[3] == 1.0:
-            read_state(cfg[n_step_cfg:], np.empty(6), np.empty((3, 3)), flat)
+            read_state(cfg[n_step_cfg:], vel, rn, flat)
         return taken
 
     _here = Path(__file__).resolve().parent
@@ -211,6 +212,7 @@ class BlockStepper:
         if reader is not None and reader.cfg[1] != data._address:
             raise ValueError("reader must read the data this stepper steps (a StateReader of the same MjData)")
         self._read_cfg = None if reader is None else np.concatenate([self.cfg, reader.cfg])  # step_read's cfg
+        self._reader = reader  # its read_state scratch serves step_read too
         if BlockStepper._words is None:
             BlockStepper._words = _callback_words()
 
@@ -257,7 +259,8 @@ class BlockStepper:
         io = self._io
         io[0] = 1.0 if split else 0.0
         flat = np.empty(READ_SIZE)
-        k = step_read(self._read_cfg, rows, io, self.warnings, flat)
+        reader = self._reader
+        k = step_read(self._read_cfg, rows, io, self.warnings, reader._vel, reader._rn, flat)
         return k, (flat if k > 0 and io[3] == 1.0 else None)
 
 

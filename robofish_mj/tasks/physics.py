@@ -224,8 +224,7 @@ class Physics(dm_mujoco.Physics):
             from ..native.block import BlockStepper
 
             m = self.mj_model
-            reader = self._reader if self._reader is not None else self._native_reader()
-            b = self._block = BlockStepper(m, self.mj_data, np.arange(m.nu), reader)
+            b = self._block = BlockStepper(m, self.mj_data, np.arange(m.nu), self._native_reader())
         return b
 
     def forward(self) -> None:
@@ -329,7 +328,7 @@ class Physics(dm_mujoco.Physics):
     def readout(self) -> Readout:
         """All common read-outs of the current state at once (:class:`Readout`), from precomputed
         indices; the same values as the methods below (which a task may cache per control step)."""
-        reader = self._reader if self._reader is not None else self._native_reader()
+        reader = self._native_reader()
         if reader is False:
             return self._state.read(self.data.ptr, self.fin_thrust())
         return Readout.from_flat(reader.read(), self.fin_thrust())
@@ -351,6 +350,8 @@ class Physics(dm_mujoco.Physics):
     def _native_reader(self):
         """The native.block.StateReader of this model / data (the compiled FishState.read), or False
         without numba; built once (``_reader``)."""
+        if self._reader is not None:
+            return self._reader
         if not self._native_ok():
             self._reader = False
             return False
