@@ -222,8 +222,13 @@ def test_command_is_clipped_and_drives_the_ballast():
         np.testing.assert_allclose(env.physics.data.ctrl[list(ids.ballasts)], [0.015, -0.012])
         with pytest.raises(ValueError, match="shape"):
             env.step(np.zeros(3))
-        with pytest.raises(ValueError, match="finite"):
-            env.step(np.array([1.0, np.nan, 0.0, 0.0]))
+        before = env.task.command, env.physics.data.ctrl.copy(), env.task._plan.copy(), env.task._phase
+        for bad in (np.array([1.0, np.nan, 0.0, 0.0]), [np.inf, 0.0, 0.0, 0.0]):
+            with pytest.raises(ValueError, match="finite"):
+                env.step(bad)
+            after = env.task.command, env.physics.data.ctrl.copy(), env.task._plan.copy(), env.task._phase
+            for x, y in zip(before, after):  # a rejected action changes nothing
+                np.testing.assert_array_equal(x, y)
     finally:
         env.close()
 
@@ -614,6 +619,48 @@ def test_block_step_equals_per_substep_path(name, legacy, monkeypatch):
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("name", ["dive", "track_p2"])
+def test_compiled_plan_and_errors_equal_numpy_in_an_episode(name, monkeypatch):
+    """The compiled command check / clip / plan and track's compiled errors give the numpy paths'
+    observations and rewards (actions beyond the bounds, clipped), and the same errors for bad actions."""
+    from robofish_mj.tasks import base, track
+
+    if base._plan_native is None or track._errors_kernel is track._errors_numpy:
+        pytest.skip("numba missing")
+
+    def episode():
+        env = tasks.load(name, task_kwargs(name), {"time_limit": 1.0})
+        try:
+            spec, rng = env.action_spec(), np.random.RandomState(5)
+            span = spec.maximum - spec.minimum
+            out = [env.reset().observation]
+            for _ in range(20):
+                ts = env.step(rng.uniform(spec.minimum - 0.5 * span, spec.maximum + 0.5 * span))
+                out += [ts.observation, ts.reward, env.task.command]
+            for bad in ([1.0, 0.0, np.nan, 0.0], [1.0, 0.0, 0.0], [[1.0, 0.0, 0.0, 0.0]]):
+                with pytest.raises(ValueError) as info:
+                    env.step(np.array(bad))
+                out.append(str(info.value))
+            return out
+        finally:
+            env.close()
+
+    compiled = episode()
+    monkeypatch.setattr(base.FishTask, "native_plan", False)
+    monkeypatch.setattr(track, "_errors_kernel", track._errors_numpy)
+    numpy_ = episode()
+    assert len(compiled) == len(numpy_)
+    for a, b in zip(compiled, numpy_):
+        if isinstance(a, dict):
+            assert list(a) == list(b)
+            for k in a:
+                np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-12, err_msg=k)
+        elif isinstance(a, str):
+            assert a == b
+        else:
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("legacy", [True, False])
 def test_block_step_with_rk4(legacy, monkeypatch):
     """RK4: the one-call step in mj_step order gives the per-step path's results to the bit; in
@@ -678,7 +725,8 @@ def test_block_step_divergence_is_reported_as_per_step(legacy, monkeypatch):
 @pytest.mark.parametrize("t0", [0.0, 0.2, 0.495, 1.0])
 def test_plan_kernel_equals_numpy_drive(t0):
     """The compiled plan (taildrive's scalar cores) == the drive's split, TailDrive.controls and the
-    accumulated phase; the ballast references go into the plan and into ctrl."""
+    accumulated phase; the ballast references go into the plan and into ctrl; the command clipped to the
+    bounds first (np.clip's values)."""
     from robofish_mj.params import DEFAULT
     from robofish_mj.tasks import base
     from robofish_mj.taildrive import tail_drive
@@ -687,23 +735,84 @@ def test_plan_kernel_equals_numpy_drive(t0):
         pytest.skip("numba missing")
     drive = tail_drive(DEFAULT, base.GAIT)
     tail, ballast = np.arange(6, dtype=np.int64), np.array([6, 7], dtype=np.int64)
-    for u, b in ((1.0, 0.0), (0.4, 0.3), (2.5, -0.2)):
-        f, amp = drive.split(u, b)
+    bounds = np.array([tasks.COMMAND_MINIMUM, tasks.COMMAND_MAXIMUM, np.zeros(4)])
+    for u, b, bx in ((1.0, 0.0, 0.01), (0.4, 0.3, 0.02), (2.5, -0.2, -0.01), (3.0, 0.2, 0.0)):
+        a = np.array([u, b, bx, -0.01])
+        clipped = np.clip(a, tasks.COMMAND_MINIMUM, tasks.COMMAND_MAXIMUM)
+        f, amp = drive.split(*clipped[:2])
         omega = 2 * math.pi * f
         phases, plan, ctrl = np.empty(10), np.empty((10, 8)), np.zeros(8)
         consts = np.array([1e-3, drive.ramp_time, *drive.split_args])
         packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
-        cols = np.concatenate([[drive.cos.shape[0], 6], tail, ballast]).astype(np.int64)
-        got_omega = base._plan_native(np.array([u, b, 0.01, -0.01]), 1.3, t0, consts, packed, cols, phases, plan,
-                                      ctrl)
+        cols = np.concatenate([[drive.cos.shape[0], 6, 0], tail, ballast]).astype(np.int64)
+        got_omega = base._plan_native(a, bounds, 1.3, t0, consts, packed, cols, phases, plan, ctrl)
         assert got_omega == omega
-        np.testing.assert_array_equal(ctrl, [0.0] * 6 + [0.01, -0.01])
-        ref_phases, ref = base._plan_numpy(drive, 1.3, omega * 1e-3, t0, 1e-3, omega, amp, b, 10)
+        np.testing.assert_array_equal(bounds[2], clipped)
+        np.testing.assert_array_equal(ctrl, [0.0] * 6 + list(clipped[2:]))
+        ref_phases, ref = base._plan_numpy(drive, 1.3, omega * 1e-3, t0, 1e-3, omega, amp, clipped[1], 10)
         np.testing.assert_array_equal(phases, ref_phases)
         np.testing.assert_allclose(plan[:, :6], ref, rtol=0, atol=1e-15)
-        np.testing.assert_array_equal(plan[:, 6:], [[0.01, -0.01]] * 10)
+        np.testing.assert_array_equal(plan[:, 6:], [clipped[2:]] * 10)
         t = t0 + 1e-3 * np.arange(1, 11)
-        np.testing.assert_allclose(ref, drive.controls(ref_phases, omega, t, amp, b), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(ref, drive.controls(ref_phases, omega, t, amp, clipped[1]), rtol=0, atol=1e-15)
+
+
+def test_plan_kernel_checks_clips_and_holds_other_columns():
+    """The compiled plan clips as np.clip to the bit (signed zeros on the bounds too), writes nothing for
+    a non-finite entry (NaN returned), and with other actuators (cols[2] = 1) holds their ctrl in
+    every row."""
+    from robofish_mj.params import DEFAULT
+    from robofish_mj.tasks import base
+    from robofish_mj.taildrive import tail_drive
+
+    if base._plan_native is None:
+        pytest.skip("numba missing")
+    drive = tail_drive(DEFAULT, base.GAIT)
+    consts = np.array([1e-3, drive.ramp_time, *drive.split_args])
+    packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
+    lo, hi = np.array([0.0, -0.0, -0.015, 0.0]), np.array([2.5, 0.0, 0.015, 0.0])
+    rng = np.random.RandomState(1)
+    cases = [np.array(c) for c in ([-0.0, 0.0, -0.0, -0.0], [0.0, -0.0, 0.0, 0.0], [5.0, -5.0, 1e-300, -1e-300])]
+    cases += list(rng.uniform(-3.0, 3.0, (50, 4)))
+    cols = np.array([drive.cos.shape[0], 6, 1, 0, 1, 2, 4, 5, 6, 7, 8], dtype=np.int64)  # actuator 3 held
+    for a in cases:
+        bounds = np.array([lo, hi, np.zeros(4)])
+        phases, plan, ctrl = np.empty(10), np.empty((10, 9)), np.arange(9.0)
+        assert not math.isnan(base._plan_native(a, bounds, 0.0, 1.0, consts, packed, cols, phases, plan, ctrl))
+        want = np.clip(a, lo, hi)
+        np.testing.assert_array_equal(bounds[2], want)
+        assert np.signbit(bounds[2]).tolist() == np.signbit(want).tolist()
+        np.testing.assert_array_equal(plan[:, 3], 3.0)
+        np.testing.assert_array_equal(ctrl[[0, 1, 2, 3, 4, 5, 6]], np.arange(7.0))
+        np.testing.assert_array_equal(ctrl[7:], want[2:])
+    for bad in (np.nan, np.inf, -np.inf):
+        a = np.array([1.0, 0.0, bad, 0.0])
+        bounds, phases, plan, ctrl = np.array([lo, hi, np.full(4, 7.0)]), np.full(10, 7.0), np.full((10, 9), 7.0), \
+            np.full(9, 7.0)
+        assert math.isnan(base._plan_native(a, bounds, 0.0, 1.0, consts, packed, cols, phases, plan, ctrl))
+        for arr in (bounds[2], phases, plan, ctrl):
+            assert (arr == 7.0).all()
+
+
+def test_track_errors_kernel_equals_numpy():
+    """Track's compiled errors (reference - position, both rotated into the body frame) == the numpy
+    reference, on random states (unit magnitudes: 1e-15 covers a BLAS that fuses the products)."""
+    from scipy.spatial.transform import Rotation
+
+    from robofish_mj.tasks import track
+
+    if track._errors_kernel is track._errors_numpy:
+        pytest.skip("numba missing")
+    rng = np.random.RandomState(2)
+    for _ in range(200):
+        ref, vel, pos = rng.uniform(-1.0, 1.0, (3, 3))
+        rot = Rotation.random(random_state=rng).as_matrix()
+        got, want = np.full(12, np.nan), np.full(12, np.nan)
+        track._errors_kernel(ref, vel, pos, rot, got)
+        track._errors_numpy(ref, vel, pos, rot, want)
+        np.testing.assert_array_equal(got[[0, 1, 2, 9, 10, 11]], want[[0, 1, 2, 9, 10, 11]])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got[3:6], rot.T @ (ref - pos), rtol=0, atol=1e-15)
 
 
 def test_tolerance_equals_dm_control():

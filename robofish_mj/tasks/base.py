@@ -115,16 +115,27 @@ if _native.numba is not None:
     _split_drive_core = _nb.njit(cache=True)(taildrive.split_drive_core)
 
     @_nb.njit(cache=True)
-    def _plan_kernel(command, phase, t0, consts, drive, cols, phases, plan, ctrl):
-        """Plan a control step of command [speed drive, bias (rad), ballast x, y (m)]: the drive split into
-        f and a (taildrive.split_drive_core), then per step the phase + 2 pi f dt (the accumulated sum of
+    def _plan_kernel(action, bounds, phase, t0, consts, drive, cols, phases, plan, ctrl):
+        """Check, clip and plan a control step of the command ``action`` [speed drive, bias (rad), ballast x,
+        y (m)]: NaN (nothing written) if an entry is not finite; else the action clipped to bounds[0]..bounds[1]
+        into bounds[2] (FishTask._check_action's values), the drive split into f and a
+        (taildrive.split_drive_core), then per step the phase + 2 pi f dt (the accumulated sum of
         _plan_numpy) and the tail drive at the step's end time (taildrive's scalar cores, as the compiled
-        closed loop) into plan's tail columns, the ballast references into theirs and into ctrl.
+        closed loop) into plan's tail columns, the ballast references into theirs and into ctrl; the
+        other columns, where cols[2] says there are some, hold ctrl.
 
-        consts: [dt (s), ramp time (s), TailDrive.split_args (5)]; drive: the TailDrive's cos (nh rows),
-        sin (nh rows), bias_gain and rate_gain stacked, (2 nh + 2, nact); cols: [nh, ntail, the ntail tail
-        actuator ids, the ballast actuator ids]. Returns omega = 2 pi f (rad/s).
+        bounds (3, 4): [minimum, maximum, the clipped command written]; consts: [dt (s), ramp time (s),
+        TailDrive.split_args (5)]; drive: the TailDrive's cos (nh rows), sin (nh rows), bias_gain and
+        rate_gain stacked, (2 nh + 2, nact); cols: [nh, ntail, 1 if other actuators hold their ctrl else 0,
+        the ntail tail actuator ids, the ballast actuator ids]. Returns omega = 2 pi f (rad/s).
         """
+        for j in range(action.shape[0]):
+            if not math.isfinite(action[j]):
+                return math.nan
+        command = bounds[2]
+        for j in range(action.shape[0]):  # np.clip's comparisons for finite a (the same bits, signed zeros too)
+            v = action[j] if action[j] > bounds[0, j] else bounds[0, j]
+            command[j] = v if v < bounds[1, j] else bounds[1, j]
         nh, ntail = cols[0], cols[1]
         cos, sin, bias_gain, rate_gain = drive[:nh], drive[nh:2 * nh], drive[2 * nh], drive[2 * nh + 1]
         dt, ramp_time, bias = consts[0], consts[1], command[1]
@@ -132,18 +143,20 @@ if _native.numba is not None:
         omega = 2.0 * math.pi * f
         step = omega * dt
         out, dw = np.empty(drive.shape[1]), np.empty(drive.shape[1])
-        nb = cols.shape[0] - 2 - ntail
+        nb = cols.shape[0] - 3 - ntail
         for k in range(phases.shape[0]):
+            if cols[2] == 1:
+                plan[k, :] = ctrl
             phase = phase + step
             phases[k] = phase
             s, ds = _ramp_core(t0 + dt * (k + 1), ramp_time)
             _drive_controls_core(phase, omega, s, ds, cos, sin, bias_gain, rate_gain, amp, bias, out, dw)
             for j in range(ntail):
-                plan[k, cols[2 + j]] = out[j]
+                plan[k, cols[3 + j]] = out[j]
             for j in range(nb):
-                plan[k, cols[2 + ntail + j]] = command[2 + j]
+                plan[k, cols[3 + ntail + j]] = command[2 + j]
         for j in range(nb):
-            ctrl[cols[2 + ntail + j]] = command[2 + j]
+            ctrl[cols[3 + ntail + j]] = command[2 + j]
         return omega
 
     _here = Path(__file__).resolve().parent.parent
@@ -166,9 +179,10 @@ class _PlanSetup(NamedTuple):
     ballast: np.ndarray  # ballast actuator ids
     full: bool  # whether tail and ballast cover every actuator (no held rows to copy)
     drive: object  # the TailDrive
+    bounds: np.ndarray  # (3, 4) [the action spec's minimum, maximum (read-only arrays), the clipped command], _plan_kernel's
     consts: np.ndarray  # [dt (s), ramp time (s), TailDrive.split_args], as _plan_kernel takes them
     packed: np.ndarray  # the drive's cos, sin, bias_gain, rate_gain stacked, as _plan_kernel takes them
-    cols: np.ndarray  # [nh, ntail, tail ids, ballast ids], as _plan_kernel takes them
+    cols: np.ndarray  # [nh, ntail, 1 if other actuators hold their ctrl, tail ids, ballast ids], _plan_kernel's
     opt: object  # the model's options (a view: a later change of dt shows)
     plan: np.ndarray  # (nstep, nu) the planned rows, rewritten every control step
     phases: np.ndarray  # (nstep,) the planned steps' phases (rad), rewritten every control step
@@ -209,9 +223,9 @@ def tolerance(x: float, bounds: tuple[float, float], margin: float, value_at_mar
     if scale is None:
         if not 0.0 < value_at_margin < 1.0:
             raise ValueError(f"value_at_margin must be in (0, 1), got {value_at_margin}")
-        scale = _GAUSSIAN_SCALE[value_at_margin] = np.sqrt(-2 * np.log(value_at_margin))
+        scale = _GAUSSIAN_SCALE[value_at_margin] = float(np.sqrt(-2 * np.log(value_at_margin)))
     dist = (lower - x if x < lower else x - upper) / margin
-    u = dist * scale
+    u = dist * scale  # Python floats: numpy's float64 products, without numpy scalars
     return float(np.exp(-0.5 * (u * u)))
 
 
@@ -329,40 +343,46 @@ class FishTask(base.Task):
 
     def before_step(self, action, physics) -> None:
         self._readout = None
-        a = self._check_action(physics, action)
         if self.action_mode == "torque":
-            physics.data.ctrl[self._torque_actuators(physics)] = a
+            physics.data.ctrl[self._torque_actuators(physics)] = self._check_action(physics, action)
             return
-        self._apply_command(physics, a)
+        self._apply_command(physics, action)
 
-    def _apply_command(self, physics, a: np.ndarray) -> None:
-        """Plan the controls of the coming control step: a (n, nu) ctrl row per physics step.
+    def _apply_command(self, physics, action) -> None:
+        """Check and clip the command ``action`` (``_check_action``'s rules and values), then plan the
+        controls of the coming control step: a (n, nu) ctrl row per physics step.
 
         Tail servo (or motor) references come from the tail drive at the end of each
         coming step, its phase advanced step by step (as ClosedLoop); the ballast
-        references are held.
+        references are held. A rejected action changes nothing.
         """
-        self._command = a
         d = physics.mj_data
         setup = self._plan_cols
         if setup is None or setup.data is not d or setup.opt.timestep != setup.consts[0]:  # new data, or dt changed
             setup = self._plan_cols = self._plan_setup(physics)
-        _, ctrl, tail, ballast, full, drive, consts, packed, pcols, _, plan, phases = setup
-        if not full:  # the rows' other actuators hold their ctrl
-            plan[:] = ctrl
         if _plan_native is not None and self.native_plan:
-            self._phases = phases
-            self._omega = _plan_native(a, self._phase, d.time, consts, packed, pcols, phases, plan, ctrl)
+            a = np.asarray(action, dtype=float)
+            if a.shape != (4,):
+                self._check_action(physics, a)  # raises its error
+            omega = _plan_native(a, setup.bounds, self._phase, d.time, setup.consts, setup.packed, setup.cols,
+                                 setup.phases, setup.plan, setup.ctrl)  # checked, clipped and planned
+            if omega != omega:  # a non-finite entry: nothing written
+                self._check_action(physics, a)  # raises its error
+            self._command, self._phases, self._omega = setup.bounds[2], setup.phases, omega
         else:
+            self._command = a = self._check_action(physics, action)
+            drive, consts, plan, ctrl = setup.drive, setup.consts, setup.plan, setup.ctrl
+            if not setup.full:  # the rows' other actuators hold their ctrl
+                plan[:] = ctrl
             bias, dt = float(a[1]), consts[0]
             f, amp = drive.split(float(a[0]), bias)
             self._omega = omega = 2.0 * math.pi * f
             self._phases, rows = _plan_numpy(drive, self._phase, omega * dt, d.time, dt, omega, amp, bias,
                                              plan.shape[0])
-            plan[:, tail] = rows
-            plan[:, ballast] = a[2:4]
-            ctrl[ballast] = a[2:4]
-        self._plan, self._sub = plan, 0
+            plan[:, setup.tail] = rows
+            plan[:, setup.ballast] = a[2:4]
+            ctrl[setup.ballast] = a[2:4]
+        self._plan, self._sub = setup.plan, 0
 
     def _plan_setup(self, physics) -> _PlanSetup:
         """What planning needs besides the command, for this physics' MjData and time step."""
@@ -372,12 +392,13 @@ class FishTask(base.Task):
         full = np.array_equal(np.sort(np.concatenate([tail, ballast])), np.arange(m.nu))
         dt = m.opt.timestep
         drive = self._tail_drive(physics)
+        spec = self.action_spec(physics)
         consts = np.array([dt, drive.ramp_time, *drive.split_args])
         packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
-        cols = np.concatenate([[drive.cos.shape[0], tail.size], tail, ballast]).astype(np.int64)
+        cols = np.concatenate([[drive.cos.shape[0], tail.size, 0 if full else 1], tail, ballast]).astype(np.int64)
         n = substeps(dt)
-        return _PlanSetup(d, d.ctrl, tail, ballast, full, drive, consts, packed, cols, m.opt, np.empty((n, m.nu)),
-                          np.empty(n))
+        return _PlanSetup(d, d.ctrl, tail, ballast, full, drive, np.array([spec.minimum, spec.maximum, np.zeros(4)]),
+                          consts, packed, cols, m.opt, np.empty((n, m.nu)), np.empty(n))
 
     def _tail_drive(self, physics):
         """tail_drive(physics.params, GAIT), remembered for this params object."""

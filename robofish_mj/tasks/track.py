@@ -29,6 +29,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from .. import native as _native
 from ..control import paths
 from ..params import DEFAULT, FishParams
 from ..plant import step_times
@@ -40,6 +41,32 @@ __all__ = ["Track", "track", "track_p1", "track_p2", "resolve_path"]
 ERROR_BOUND = 0.05  # m, full-reward radius around the reference point
 ERROR_MARGIN = 0.5  # m
 TABLE_STEPS = 256  # control steps one table of path points covers (Track._path_at)
+
+
+def _errors_numpy(ref, vel, position, rotation, out) -> None:
+    """out (12,) = [reference - position, its body-frame components, the reference velocity's body-frame
+    components, reference] (NED m, m, m/s, m); v.dot(R) = R^T v: earth NED -> body (forward, starboard,
+    down) with rotation R body-to-earth (3, 3)."""
+    err = out[0:3]
+    np.subtract(ref, position, out=err)
+    out[3:6] = err.dot(rotation)
+    out[6:9] = vel.dot(rotation)
+    out[9:12] = ref
+
+
+_errors_kernel = _errors_numpy  # compiled below where numba imports
+if _native.numba is not None:
+    @_native.numba.njit(cache=True)
+    def _errors_native(ref, vel, position, rotation, out):
+        """_errors_numpy in one compiled call (the body components summed in index order, numpy's value)."""
+        for i in range(3):
+            out[i] = ref[i] - position[i]
+            out[9 + i] = ref[i]
+        for j in range(3):
+            out[3 + j] = out[0] * rotation[0, j] + out[1] * rotation[1, j] + out[2] * rotation[2, j]
+            out[6 + j] = vel[0] * rotation[0, j] + vel[1] * rotation[1, j] + vel[2] * rotation[2, j]
+
+    _errors_kernel = _errors_native
 
 
 class _PathTable:
@@ -175,32 +202,32 @@ class Track(FishTask):
 
     def path_error(self, physics) -> np.ndarray:
         """reference - position (NED, m), (3,)."""
-        return self._errors(physics)[2].copy()
+        return self._errors(physics)[0:3].copy()
 
-    def _errors(self, physics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(reference, reference velocity, path error = reference - position) (NED, m, m/s, m), read-only,
-        once per control step (``per_readout``)."""
+    def _errors(self, physics) -> np.ndarray:
+        """[path error = reference - position, the same in the body frame, the reference velocity in
+        the body frame, reference] (NED m, m, m/s, m), (12,), once per control step (``per_readout``): a
+        fresh array each control step, that ``task_observations`` hands out (it runs last; do not edit it)."""
         return self.per_readout(physics, self._path_errors)
 
-    def _path_errors(self, physics, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _path_errors(self, physics, r) -> np.ndarray:
         ref, vel = self._path_at(physics)
-        err = ref - r.position
-        err.setflags(write=False)
-        return ref, vel, err
+        out = np.empty(12)
+        _errors_kernel(ref, vel, r.position, r.rotation, out)
+        return out
 
     def task_observations(self, physics) -> OrderedDict:
-        ref, vel, err = self._errors(physics)
-        to_body = self.readout(physics).rotation  # v.dot(R) = R^T v, earth NED -> body (forward, starboard, down)
+        e = self._errors(physics)  # views of this control step's own array (see _errors)
         out = OrderedDict()
-        out["reference"] = ref.copy()
-        out["path_error"] = err.copy()
-        out["path_error_body"] = err.dot(to_body)
-        out["reference_velocity_body"] = vel.dot(to_body)
+        out["reference"] = e[9:12]
+        out["path_error"] = e[0:3]
+        out["path_error_body"] = e[3:6]
+        out["reference_velocity_body"] = e[6:9]
         return out
 
     def get_reward(self, physics) -> float:
-        err = self.path_error(physics)
-        e = math.sqrt(err.dot(err))  # = np.linalg.norm's sum of squares, to the bit
+        x, y, z = self.path_error(physics).tolist()
+        e = math.sqrt(x * x + y * y + z * z)  # np.linalg.norm's sum of squares, in its order
         return tolerance(e, bounds=(0.0, ERROR_BOUND), margin=ERROR_MARGIN, value_at_margin=0.1)
 
 
