@@ -420,7 +420,7 @@ class FishTask(base.Task):
         plan, k = self._plan, self._sub
         if plan is None or k + nstep > plan.shape[0]:
             return None
-        return plan[k:k + nstep]
+        return plan if k == 0 and nstep == plan.shape[0] else plan[k:k + nstep]
 
     def substep_advance(self, physics, nstep: int) -> None:
         """Physics.substep_plan: nstep planned rows were applied; as nstep calls of ``_drive``."""

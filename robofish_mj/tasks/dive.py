@@ -15,7 +15,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from ..control.guidance import wrap_angle
+from ..control.core import wrap_scalar
 from ..params import FishParams
 from .base import SUITE, FishTask, make_environment, tolerance
 from .swim import _noise, check_speed
@@ -30,7 +30,7 @@ TILT_LIMIT = math.radians(45.0)  # rad, largest target
 TIME_LIMIT = 40.0  # s
 TILT_BOUND = math.radians(2.0)  # rad, full-reward half-band
 TILT_MARGIN = math.radians(15.0)  # rad
-_TILT_REWARD = dict(bounds=(-TILT_BOUND, TILT_BOUND), margin=TILT_MARGIN, value_at_margin=0.1)  # tolerance's
+_TILT_REWARD = ((-TILT_BOUND, TILT_BOUND), TILT_MARGIN, 0.1)  # tolerance's bounds, margin, value_at_margin
 
 
 class Dive(FishTask):
@@ -66,7 +66,7 @@ class Dive(FishTask):
 
     def _attitude_error(self, physics, r) -> tuple[float, float]:
         roll, pitch, _ = r.euler.tolist()
-        return self.target_pitch - pitch, wrap_angle(self.target_roll - roll)
+        return self.target_pitch - pitch, wrap_scalar(self.target_roll - roll)  # guidance.wrap_angle's law
 
     def task_observations(self, physics) -> OrderedDict:
         out = OrderedDict()
@@ -76,7 +76,7 @@ class Dive(FishTask):
 
     def get_reward(self, physics) -> float:
         ep, er = self.attitude_error(physics)
-        return float(tolerance(ep, **_TILT_REWARD) * tolerance(er, **_TILT_REWARD))
+        return tolerance(ep, *_TILT_REWARD) * tolerance(er, *_TILT_REWARD)
 
 
 @SUITE.add("setpoint")

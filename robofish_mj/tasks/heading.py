@@ -16,7 +16,7 @@ from collections import OrderedDict
 import numpy as np
 
 
-from ..control.guidance import wrap_angle
+from ..control.core import wrap_scalar
 from ..params import FishParams
 from .base import SUITE, FishTask, make_environment, tolerance
 from .swim import _noise, check_speed
@@ -56,7 +56,7 @@ class Heading(FishTask):
         return self.per_readout(physics, self._heading_error)
 
     def _heading_error(self, physics, r) -> float:
-        return float(wrap_angle(self.target_heading - float(r.euler[2])))
+        return wrap_scalar(self.target_heading - float(r.euler[2]))  # guidance.wrap_angle's law
 
     def task_observations(self, physics) -> OrderedDict:
         out = OrderedDict()
