@@ -807,12 +807,39 @@ def test_track_errors_kernel_equals_numpy():
     for _ in range(200):
         ref, vel, pos = rng.uniform(-1.0, 1.0, (3, 3))
         rot = Rotation.random(random_state=rng).as_matrix()
-        got, want = np.full(12, np.nan), np.full(12, np.nan)
+        got, want = np.full(13, np.nan), np.full(13, np.nan)
         track._errors_kernel(ref, vel, pos, rot, got)
         track._errors_numpy(ref, vel, pos, rot, want)
-        np.testing.assert_array_equal(got[[0, 1, 2, 9, 10, 11]], want[[0, 1, 2, 9, 10, 11]])
+        np.testing.assert_array_equal(got[[0, 1, 2, 9, 10, 11, 12]], want[[0, 1, 2, 9, 10, 11, 12]])
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
         np.testing.assert_allclose(got[3:6], rot.T @ (ref - pos), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got[12], np.linalg.norm(ref - pos), rtol=1e-15, atol=0)
+
+
+def test_track_reward_is_the_path_errors_tolerance_and_follows_an_override():
+    """Track's reward is tolerance(|path error|) of the observed error, and of an overriding
+    ``path_error`` in a subclass."""
+    from robofish_mj.tasks import track
+    from robofish_mj.tasks.base import make_environment, tolerance
+
+    class Offset(track.Track):
+        def path_error(self, physics):
+            return np.array([0.0, 0.3, 0.4])  # |e| = 0.5 m
+
+    def reward_of(e):
+        return tolerance(e, (0.0, track.ERROR_BOUND), track.ERROR_MARGIN, 0.1)
+
+    for cls in (track.Track, Offset):
+        env = make_environment(cls(path=paths.p2(), random=0), params=None, time_limit=0.1, environment_kwargs=None)
+        try:
+            env.reset()
+            for a in random_actions(env, 5):
+                ts = env.step(a)
+                e = 0.5 if cls is Offset else np.linalg.norm(ts.observation["path_error"])
+                assert ts.reward == pytest.approx(reward_of(e), rel=1e-14, abs=0)
+            assert (ts.reward < 0.2) == (cls is Offset)
+        finally:
+            env.close()
 
 
 def test_tolerance_equals_dm_control():

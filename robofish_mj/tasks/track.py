@@ -44,14 +44,17 @@ TABLE_STEPS = 256  # control steps one table of path points covers (Track._path_
 
 
 def _errors_numpy(ref, vel, position, rotation, out) -> None:
-    """out (12,) = [reference - position, its body-frame components, the reference velocity's body-frame
-    components, reference] (NED m, m, m/s, m); v.dot(R) = R^T v: earth NED -> body (forward, starboard,
-    down) with rotation R body-to-earth (3, 3)."""
+    """out (13,) = [reference - position, its body-frame components, the reference velocity's body-frame
+    components, reference, |reference - position|] (NED m, m, m/s, m, m); v.dot(R) = R^T v: earth NED ->
+    body (forward, starboard, down) with rotation R body-to-earth (3, 3); the norm is the square root of
+    the squares summed in index order (np.linalg.norm's value)."""
     err = out[0:3]
     np.subtract(ref, position, out=err)
     out[3:6] = err.dot(rotation)
     out[6:9] = vel.dot(rotation)
     out[9:12] = ref
+    x, y, z = err.tolist()
+    out[12] = math.sqrt(x * x + y * y + z * z)
 
 
 _errors_kernel = _errors_numpy  # compiled below where numba imports
@@ -65,6 +68,7 @@ if _native.numba is not None:
         for j in range(3):
             out[3 + j] = out[0] * rotation[0, j] + out[1] * rotation[1, j] + out[2] * rotation[2, j]
             out[6 + j] = vel[0] * rotation[0, j] + vel[1] * rotation[1, j] + vel[2] * rotation[2, j]
+        out[12] = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
 
     _errors_kernel = _errors_native
 
@@ -206,13 +210,13 @@ class Track(FishTask):
 
     def _errors(self, physics) -> np.ndarray:
         """[path error = reference - position, the same in the body frame, the reference velocity in
-        the body frame, reference] (NED m, m, m/s, m), (12,), once per control step (``per_readout``): a
+        the body frame, reference, the error's norm] (NED m, m, m/s, m, m), (13,), once per control step (``per_readout``): a
         fresh array each control step, that ``task_observations`` hands out (it runs last; do not edit it)."""
         return self.per_readout(physics, self._path_errors)
 
     def _path_errors(self, physics, r) -> np.ndarray:
         ref, vel = self._path_at(physics)
-        out = np.empty(12)
+        out = np.empty(13)
         _errors_kernel(ref, vel, r.position, r.rotation, out)
         return out
 
@@ -226,8 +230,11 @@ class Track(FishTask):
         return out
 
     def get_reward(self, physics) -> float:
-        x, y, z = self.path_error(physics).tolist()
-        e = math.sqrt(x * x + y * y + z * z)  # np.linalg.norm's sum of squares, in its order
+        if type(self).path_error is Track.path_error:  # the norm computed with the error
+            e = float(self._errors(physics)[12])
+        else:  # an override's error
+            x, y, z = self.path_error(physics).tolist()
+            e = math.sqrt(x * x + y * y + z * z)  # as _errors_numpy
         return tolerance(e, bounds=(0.0, ERROR_BOUND), margin=ERROR_MARGIN, value_at_margin=0.1)
 
 
