@@ -212,7 +212,13 @@ def test_torque_action(name):
         env.close()
 
 
-def test_command_is_clipped_and_drives_the_ballast():
+@pytest.mark.parametrize("native", [True, False])
+def test_command_is_clipped_and_drives_the_ballast(native, monkeypatch):
+    """Both plan paths (compiled, numpy): the command clipped, the ballast driven, a bad action's
+    error, and nothing changed by a rejected action."""
+    from robofish_mj.tasks.base import FishTask
+
+    monkeypatch.setattr(FishTask, "native_plan", native)
     env = tasks.load("dive", {"random": 0}, SHORT)
     try:
         env.reset()
@@ -222,13 +228,56 @@ def test_command_is_clipped_and_drives_the_ballast():
         np.testing.assert_allclose(env.physics.data.ctrl[list(ids.ballasts)], [0.015, -0.012])
         with pytest.raises(ValueError, match="shape"):
             env.step(np.zeros(3))
-        before = env.task.command, env.physics.data.ctrl.copy(), env.task._plan.copy(), env.task._phase
-        for bad in (np.array([1.0, np.nan, 0.0, 0.0]), [np.inf, 0.0, 0.0, 0.0]):
-            with pytest.raises(ValueError, match="finite"):
+
+        def state():
+            t = env.task
+            return (t.command, env.physics.data.ctrl.copy(), env.physics.data.qpos.copy(), t._plan.copy(),
+                    t._phases.copy(), t._phase, t._omega, t._sub)
+
+        before = state()
+        for bad in (np.array([1.0, np.nan, 0.0, 0.0]), [np.inf, 0.0, 0.0, 0.0], np.zeros(5)):
+            with pytest.raises(ValueError, match="finite" if len(bad) == 4 else "shape"):
                 env.step(bad)
-            after = env.task.command, env.physics.data.ctrl.copy(), env.task._plan.copy(), env.task._phase
-            for x, y in zip(before, after):  # a rejected action changes nothing
+            for x, y in zip(before, state()):  # a rejected action changes nothing
                 np.testing.assert_array_equal(x, y)
+    finally:
+        env.close()
+
+
+def test_an_overriding_action_check_or_spec_is_used():
+    """A subclass's ``_check_action`` runs instead of the compiled check (its errors and its values),
+    and a ``_make_action_spec`` with scalar bounds clips as np.clip does."""
+    from dm_env import specs
+
+    from robofish_mj.tasks.base import make_environment
+    from robofish_mj.tasks.swim import Swim
+
+    class Strict(Swim):
+        def _check_action(self, physics, action):
+            a = np.nan_to_num(np.asarray(action, dtype=float))
+            if a[0] > 2.0:
+                raise ValueError("too fast")
+            return np.clip(a, tasks.COMMAND_MINIMUM, tasks.COMMAND_MAXIMUM)
+
+    class Scalar(Swim):
+        def _make_action_spec(self, physics):
+            return specs.BoundedArray(shape=(4,), dtype=np.float64, minimum=-0.01, maximum=0.01, name="narrow")
+
+    env = make_environment(Strict(random=0), params=None, time_limit=0.1, environment_kwargs=None)
+    try:
+        env.reset()
+        with pytest.raises(ValueError, match="too fast"):
+            env.step(np.array([2.4, 0.0, 0.0, 0.0]))
+        env.step(np.array([1.0, np.nan, 0.0, 0.0]))  # cleaned by the override, then applied
+        np.testing.assert_array_equal(env.task.command, [1.0, 0.0, 0.0, 0.0])
+    finally:
+        env.close()
+    env = make_environment(Scalar(random=0), params=None, time_limit=0.1, environment_kwargs=None)
+    try:
+        env.reset()
+        a = np.array([1.0, -0.005, 0.3, -0.3])
+        env.step(a)
+        np.testing.assert_array_equal(env.task.command, np.clip(a, -0.01, 0.01))
     finally:
         env.close()
 
@@ -625,7 +674,7 @@ def test_compiled_plan_and_errors_equal_numpy_in_an_episode(name, monkeypatch):
     observations and rewards (actions beyond the bounds, clipped), and the same errors for bad actions."""
     from robofish_mj.tasks import base, track
 
-    if base._plan_native is None or track._errors_kernel is track._errors_numpy:
+    if base._plan_native is None or track._errors_kernel is track._errors_core:
         pytest.skip("numba missing")
 
     def episode():
@@ -647,7 +696,7 @@ def test_compiled_plan_and_errors_equal_numpy_in_an_episode(name, monkeypatch):
 
     compiled = episode()
     monkeypatch.setattr(base.FishTask, "native_plan", False)
-    monkeypatch.setattr(track, "_errors_kernel", track._errors_numpy)
+    monkeypatch.setattr(track, "_errors_kernel", track._errors_core)
     numpy_ = episode()
     assert len(compiled) == len(numpy_)
     for a, b in zip(compiled, numpy_):
@@ -794,14 +843,14 @@ def test_plan_kernel_checks_clips_and_holds_other_columns():
             assert (arr == 7.0).all()
 
 
-def test_track_errors_kernel_equals_numpy():
-    """Track's compiled errors (reference - position, both rotated into the body frame) == the numpy
-    reference, on random states (unit magnitudes: 1e-15 covers a BLAS that fuses the products)."""
+def test_track_errors_kernel_equals_its_python_source():
+    """Track's compiled errors == the same function run in Python, to the bit, and == numpy's
+    R^T (reference - position), R^T velocity and np.linalg.norm to an ulp, on random states."""
     from scipy.spatial.transform import Rotation
 
     from robofish_mj.tasks import track
 
-    if track._errors_kernel is track._errors_numpy:
+    if track._errors_kernel is track._errors_core:
         pytest.skip("numba missing")
     rng = np.random.RandomState(2)
     for _ in range(200):
@@ -809,16 +858,18 @@ def test_track_errors_kernel_equals_numpy():
         rot = Rotation.random(random_state=rng).as_matrix()
         got, want = np.full(13, np.nan), np.full(13, np.nan)
         track._errors_kernel(ref, vel, pos, rot, got)
-        track._errors_numpy(ref, vel, pos, rot, want)
-        np.testing.assert_array_equal(got[[0, 1, 2, 9, 10, 11, 12]], want[[0, 1, 2, 9, 10, 11, 12]])
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+        track._errors_core(ref, vel, pos, rot, want)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(got[0:3], ref - pos)
+        np.testing.assert_array_equal(got[9:12], ref)
         np.testing.assert_allclose(got[3:6], rot.T @ (ref - pos), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got[6:9], rot.T @ vel, rtol=0, atol=1e-15)
         np.testing.assert_allclose(got[12], np.linalg.norm(ref - pos), rtol=1e-15, atol=0)
 
 
 def test_track_reward_is_the_path_errors_tolerance_and_follows_an_override():
     """Track's reward is tolerance(|path error|) of the observed error, and of an overriding
-    ``path_error`` in a subclass."""
+    ``path_error``, in a subclass or set on the instance."""
     from robofish_mj.tasks import track
     from robofish_mj.tasks.base import make_environment, tolerance
 
@@ -829,15 +880,18 @@ def test_track_reward_is_the_path_errors_tolerance_and_follows_an_override():
     def reward_of(e):
         return tolerance(e, (0.0, track.ERROR_BOUND), track.ERROR_MARGIN, 0.1)
 
-    for cls in (track.Track, Offset):
-        env = make_environment(cls(path=paths.p2(), random=0), params=None, time_limit=0.1, environment_kwargs=None)
+    for how in ("plain", "subclass", "instance"):
+        task = (Offset if how == "subclass" else track.Track)(path=paths.p2(), random=0)
+        if how == "instance":
+            task.path_error = lambda physics: [0.0, 0.3, 0.4]
+        env = make_environment(task, params=None, time_limit=0.1, environment_kwargs=None)
         try:
             env.reset()
             for a in random_actions(env, 5):
                 ts = env.step(a)
-                e = 0.5 if cls is Offset else np.linalg.norm(ts.observation["path_error"])
+                e = 0.5 if how != "plain" else np.linalg.norm(ts.observation["path_error"])
                 assert ts.reward == pytest.approx(reward_of(e), rel=1e-14, abs=0)
-            assert (ts.reward < 0.2) == (cls is Offset)
+            assert (ts.reward < 0.2) == (how != "plain")
         finally:
             env.close()
 

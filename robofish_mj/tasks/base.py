@@ -179,7 +179,8 @@ class _PlanSetup(NamedTuple):
     ballast: np.ndarray  # ballast actuator ids
     full: bool  # whether tail and ballast cover every actuator (no held rows to copy)
     drive: object  # the TailDrive
-    bounds: np.ndarray  # (3, 4) [the action spec's minimum, maximum (read-only arrays), the clipped command], _plan_kernel's
+    fused: bool  # whether _plan_kernel checks and clips the action (FishTask's own _check_action, a (4,) spec)
+    bounds: np.ndarray  # (3, 4) [minimum, maximum (the spec's if fused, else +-inf), the clipped command], _plan_kernel's
     consts: np.ndarray  # [dt (s), ramp time (s), TailDrive.split_args], as _plan_kernel takes them
     packed: np.ndarray  # the drive's cos, sin, bias_gain, rate_gain stacked, as _plan_kernel takes them
     cols: np.ndarray  # [nh, ntail, 1 if other actuators hold their ctrl, tail ids, ballast ids], _plan_kernel's
@@ -338,7 +339,7 @@ class FishTask(base.Task):
         if a.shape != spec.shape:
             raise ValueError(f"action must have shape {spec.shape} ({spec.name}), got {a.shape}")
         if not math.isfinite(sum(a.tolist())) and not np.all(np.isfinite(a)):  # a finite sum: all finite
-            raise ValueError(f"action must be finite, got {a.tolist()}")
+            raise _not_finite(a)
         return _clip(a, spec.minimum, spec.maximum)
 
     def before_step(self, action, physics) -> None:
@@ -361,13 +362,19 @@ class FishTask(base.Task):
         if setup is None or setup.data is not d or setup.opt.timestep != setup.consts[0]:  # new data, or dt changed
             setup = self._plan_cols = self._plan_setup(physics)
         if _plan_native is not None and self.native_plan:
-            a = np.asarray(action, dtype=float)
-            if a.shape != (4,):
-                self._check_action(physics, a)  # raises its error
+            if setup.fused:  # FishTask's own check of a (4,) spec: the kernel checks and clips
+                a = np.asarray(action, dtype=float)
+                if a.shape != (4,):
+                    self._check_action(physics, a)  # raises its error
+            else:  # an overriding check (or spec) first; the kernel's bounds are then infinite
+                a = np.asarray(self._check_action(physics, action), dtype=float)
+                if a.shape != (4,):
+                    raise ValueError(f"the checked command must have shape (4,) ({', '.join(COMMAND_NAMES)}), "
+                                     f"got {a.shape}")
             omega = _plan_native(a, setup.bounds, self._phase, d.time, setup.consts, setup.packed, setup.cols,
                                  setup.phases, setup.plan, setup.ctrl)  # checked, clipped and planned
             if omega != omega:  # a non-finite entry: nothing written
-                self._check_action(physics, a)  # raises its error
+                raise _not_finite(a)
             self._command, self._phases, self._omega = setup.bounds[2], setup.phases, omega
         else:
             self._command = a = self._check_action(physics, action)
@@ -393,12 +400,15 @@ class FishTask(base.Task):
         dt = m.opt.timestep
         drive = self._tail_drive(physics)
         spec = self.action_spec(physics)
+        fused = getattr(self._check_action, "__func__", None) is _FISH_CHECK_ACTION and spec.shape == (4,)
+        lo, hi = (np.broadcast_to(spec.minimum, (4,)), np.broadcast_to(spec.maximum, (4,))) if fused \
+            else (np.full(4, -np.inf), np.full(4, np.inf))
         consts = np.array([dt, drive.ramp_time, *drive.split_args])
         packed = np.vstack([drive.cos, drive.sin, drive.bias_gain, drive.rate_gain])
         cols = np.concatenate([[drive.cos.shape[0], tail.size, 0 if full else 1], tail, ballast]).astype(np.int64)
         n = substeps(dt)
-        return _PlanSetup(d, d.ctrl, tail, ballast, full, drive, np.array([spec.minimum, spec.maximum, np.zeros(4)]),
-                          consts, packed, cols, m.opt, np.empty((n, m.nu)), np.empty(n))
+        return _PlanSetup(d, d.ctrl, tail, ballast, full, drive, fused, np.array([lo, hi, np.zeros(4)]), consts,
+                          packed, cols, m.opt, np.empty((n, m.nu)), np.empty(n))
 
     def _tail_drive(self, physics):
         """tail_drive(physics.params, GAIT), remembered for this params object."""
@@ -498,6 +508,13 @@ class FishTask(base.Task):
 
     def get_termination(self, physics):
         return None
+
+
+_FISH_CHECK_ACTION = FishTask._check_action  # the check _plan_kernel repeats (an override is called instead)
+
+
+def _not_finite(a: np.ndarray) -> ValueError:
+    return ValueError(f"action must be finite, got {a.tolist()}")
 
 
 class FishEnvironment(control.Environment):

@@ -43,34 +43,25 @@ ERROR_MARGIN = 0.5  # m
 TABLE_STEPS = 256  # control steps one table of path points covers (Track._path_at)
 
 
-def _errors_numpy(ref, vel, position, rotation, out) -> None:
-    """out (13,) = [reference - position, its body-frame components, the reference velocity's body-frame
-    components, reference, |reference - position|] (NED m, m, m/s, m, m); v.dot(R) = R^T v: earth NED ->
-    body (forward, starboard, down) with rotation R body-to-earth (3, 3); the norm is the square root of
-    the squares summed in index order (np.linalg.norm's value)."""
-    err = out[0:3]
-    np.subtract(ref, position, out=err)
-    out[3:6] = err.dot(rotation)
-    out[6:9] = vel.dot(rotation)
-    out[9:12] = ref
-    x, y, z = err.tolist()
-    out[12] = math.sqrt(x * x + y * y + z * z)
+def _errors_core(ref, vel, position, rotation, out) -> None:
+    """out (13,) = [e = reference - position, R^T e, R^T vel, reference, |e|] (NED m, m, m/s, m, m) with
+    R (3, 3) body-to-earth: R^T takes earth NED to body axes (forward, starboard, down).
+
+    Every sum runs in index order, so the compiled kernel (``_errors_kernel``) and this function give the
+    same bits. numpy's ``e.dot(R)`` and ``np.linalg.norm`` give them too where the BLAS sums in that order
+    (the OpenBLAS kernel on the machine this was measured on), else within an ulp.
+    """
+    for i in range(3):
+        out[i] = ref[i] - position[i]
+        out[9 + i] = ref[i]
+    for j in range(3):
+        out[3 + j] = out[0] * rotation[0, j] + out[1] * rotation[1, j] + out[2] * rotation[2, j]
+        out[6 + j] = vel[0] * rotation[0, j] + vel[1] * rotation[1, j] + vel[2] * rotation[2, j]
+    out[12] = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
 
 
-_errors_kernel = _errors_numpy  # compiled below where numba imports
-if _native.numba is not None:
-    @_native.numba.njit(cache=True)
-    def _errors_native(ref, vel, position, rotation, out):
-        """_errors_numpy in one compiled call (the body components summed in index order, numpy's value)."""
-        for i in range(3):
-            out[i] = ref[i] - position[i]
-            out[9 + i] = ref[i]
-        for j in range(3):
-            out[3 + j] = out[0] * rotation[0, j] + out[1] * rotation[1, j] + out[2] * rotation[2, j]
-            out[6 + j] = vel[0] * rotation[0, j] + vel[1] * rotation[1, j] + vel[2] * rotation[2, j]
-        out[12] = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
-
-    _errors_kernel = _errors_native
+# one call per control step: compiled where numba imports, else the same function in Python
+_errors_kernel = _native.numba.njit(cache=True)(_errors_core) if _native.numba is not None else _errors_core
 
 
 class _PathTable:
@@ -210,8 +201,9 @@ class Track(FishTask):
 
     def _errors(self, physics) -> np.ndarray:
         """[path error = reference - position, the same in the body frame, the reference velocity in
-        the body frame, reference, the error's norm] (NED m, m, m/s, m, m), (13,), once per control step (``per_readout``): a
-        fresh array each control step, that ``task_observations`` hands out (it runs last; do not edit it)."""
+        the body frame, reference, the error's norm] (NED m, m, m/s, m, m), (13,), once per control step
+        (``per_readout``): a fresh array each control step, whose views ``task_observations`` hands out
+        as the observation (it runs last in the step: edit neither before)."""
         return self.per_readout(physics, self._path_errors)
 
     def _path_errors(self, physics, r) -> np.ndarray:
@@ -221,7 +213,7 @@ class Track(FishTask):
         return out
 
     def task_observations(self, physics) -> OrderedDict:
-        e = self._errors(physics)  # views of this control step's own array (see _errors)
+        e = self._errors(physics)  # this control step's own array (see _errors)
         out = OrderedDict()
         out["reference"] = e[9:12]
         out["path_error"] = e[0:3]
@@ -230,12 +222,15 @@ class Track(FishTask):
         return out
 
     def get_reward(self, physics) -> float:
-        if type(self).path_error is Track.path_error:  # the norm computed with the error
+        if getattr(self.path_error, "__func__", None) is _TRACK_PATH_ERROR:  # the norm computed with the error
             e = float(self._errors(physics)[12])
-        else:  # an override's error
-            x, y, z = self.path_error(physics).tolist()
-            e = math.sqrt(x * x + y * y + z * z)  # as _errors_numpy
+        else:  # an override's error (a subclass's, or one set on the instance)
+            err = np.asarray(self.path_error(physics), dtype=float)
+            e = math.sqrt(err.dot(err))  # np.linalg.norm's sum of squares
         return tolerance(e, bounds=(0.0, ERROR_BOUND), margin=ERROR_MARGIN, value_at_margin=0.1)
+
+
+_TRACK_PATH_ERROR = Track.path_error  # the reward reads the norm _errors computed with it
 
 
 def _track_env(pth: paths.Path | None, *, action, random, params, position_noise, heading_noise, environment_kwargs,
