@@ -245,6 +245,7 @@ def lighthill_reactive_force(v_te, n, tau_h, *, rho: float, span: float):
 # every other model, and reaches mjData's arrays through the field offsets
 # found once by scanning a template mjData (robust to header changes).
 
+import atexit
 import ctypes
 import threading
 from contextlib import contextmanager
@@ -613,6 +614,9 @@ def installed(model, params=None, *, native: bool = True):
     callback takes ``opt.wind``, ``geom_fluid`` and the geom sizes at install; a change to them
     inside the block is not seen (MuJoCo's step read them live).
 
+    Installations still open at interpreter exit (an environment never closed) are released then, before
+    the modules are torn down; the blocks closed later by the garbage collector do nothing.
+
     Yields:
         The :class:`Hydro` for the model (``last`` holds the fin read-out;
         ``native`` says which path runs).
@@ -652,19 +656,37 @@ def installed(model, params=None, *, native: bool = True):
                 model.opt.viscosity = 0.0
             _REGISTRY[model._address] = [hydro, 1]
             _refresh()
+    state = _STATE  # a local: the block may close after interpreter shutdown has cleared this module
     try:
         yield hydro
     finally:
-        with _REG_LOCK:
-            entry = _REGISTRY.get(model._address)
-            if entry is not None:
-                entry[1] -= 1
-                if entry[1] <= 0:
-                    del _REGISTRY[model._address]
-                    if entry[0].hull_forces == "callback":
-                        model.opt.density, model.opt.viscosity = entry[0].opt_water
-                    if entry[0].native:
-                        from . import native as nat
+        if not state.get("at_exit"):  # at exit _release_all has released everything already
+            with _REG_LOCK:
+                entry = _REGISTRY.get(model._address)
+                if entry is not None:
+                    entry[1] -= 1
+                    if entry[1] <= 0:
+                        _drop(model._address)
 
-                        nat.unregister(entry[0])
-                    _refresh()
+
+def _drop(address: int) -> None:
+    """Remove the registration of the model at ``address`` (under _REG_LOCK): its water put back, its
+    native table row dropped, and the callback the registry now needs installed."""
+    hydro = _REGISTRY.pop(address)[0]
+    if hydro.hull_forces == "callback":
+        hydro.model.opt.density, hydro.model.opt.viscosity = hydro.opt_water
+    if hydro.native:
+        from . import native as nat
+
+        nat.unregister(hydro)
+    _refresh()
+
+
+@atexit.register
+def _release_all() -> None:
+    """At interpreter exit, before modules are torn down: release every installation still open (an
+    environment never closed), so that blocks closed later by the garbage collector do nothing."""
+    with _REG_LOCK:
+        for address in list(_REGISTRY):
+            _drop(address)
+        _STATE["at_exit"] = True

@@ -374,3 +374,56 @@ def test_normal_jacobian_equals_mj_jacsite(bent_fish):
                                    m.body_dofnum, m.dof_parentid, m.site_bodyid[site], d.site_xpos[site], *n, a)
         np.testing.assert_allclose(a, n @ jac, rtol=0, atol=1e-14)
         assert np.count_nonzero(n @ jac) >= 7
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_release_all_at_exit_releases_and_later_exits_do_nothing(native, monkeypatch):
+    """The exit handler releases every open installation (callback and water put back, native table
+    emptied); a block closed afterwards (an environment collected after interpreter exit) does nothing."""
+    from robofish_mj import native as nat
+
+    if native and not nat.available():
+        pytest.skip("numba missing")
+    monkeypatch.setitem(hydro._STATE, "at_exit", False)
+    m = model.load(DEFAULT)
+    water = (m.opt.density, m.opt.viscosity)
+    ctx = hydro.installed(m, DEFAULT, native=native)
+    ctx.__enter__()
+    assert mujoco.get_mjcb_passive() is not None and m.opt.density == 0.0
+    hydro._release_all()
+    assert mujoco.get_mjcb_passive() is None and not hydro._REGISTRY
+    assert (m.opt.density, m.opt.viscosity) == water
+    ctx.__exit__(None, None, None)  # after exit: nothing left to release, no error
+    assert mujoco.get_mjcb_passive() is None and not hydro._REGISTRY
+
+
+def test_an_environment_left_open_at_exit_ends_quietly(tmp_path):
+    """A script that never closes its environment exits with no "Exception ignored" report. The
+    collector closes the installation after the module is torn down (here: a numba function defined
+    in the script keeps it alive that long)."""
+    import os
+    import subprocess
+    import sys
+    import textwrap
+
+    pytest.importorskip("numba")
+    script = tmp_path / "left_open.py"
+    script.write_text(textwrap.dedent("""
+        import numba
+        import numpy as np
+        from robofish_mj import tasks
+
+        env = tasks.load("swim", environment_kwargs={"time_limit": 1.0})
+        env.reset()
+        env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+
+        @numba.njit
+        def f(a):
+            return 0.0
+
+        f(np.zeros(1))
+    """))
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "MUJOCO_GL": "egl"})
+    assert out.returncode == 0, out.stderr
+    assert "Exception ignored" not in out.stderr and "Traceback" not in out.stderr, out.stderr
