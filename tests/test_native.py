@@ -337,3 +337,33 @@ def test_compiled_loop_refuses_outputs_beyond_the_gait_ranges():
     loop.autopilot.hold(speed=0.1)
     assert "output limits" in loop.compiled_refusal()
     assert not loop.run(0.1).extra["compiled"]
+
+
+def test_counters_exact_when_threads_share_a_model():
+    """Two rollout threads stepping fish of one model: every callback evaluation is counted, and so is
+    every one the fin-force limiter capped, the same as on one thread (the counters are added to
+    atomically; a plain += from two threads loses some: ~3 in 10^4 here before). Without added mass and
+    under random controls the limiter acts."""
+    from mujoco import rollout
+
+    p = DEFAULT.replace(fluid__added_mass=False)
+    m = fishmodel.load(p)
+    nfish, nstep = 8, 2500
+    rng = np.random.default_rng(1)
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+    ctrl = np.repeat(rng.uniform(lo, hi, (nfish, nstep // 20, m.nu)), 20, axis=1)  # violent: the limiter acts
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    counts = []
+    with hydro.installed(m, p, native=True) as h:
+        for nthread in (1, 2, 2):
+            before = h.last[11:13].copy()
+            datas = [mujoco.MjData(m) for _ in range(nthread)]
+            rollout.rollout([m] * nfish, datas if nthread > 1 else datas[0], np.tile(state, (nfish, 1)), ctrl)
+            counts.append(tuple(h.last[11:13] - before))
+    assert counts[0][0] == nfish * nstep  # one evaluation a step (implicitfast)
+    assert 0 < counts[0][1] < counts[0][0]
+    assert counts[1] == counts[2] == counts[0]

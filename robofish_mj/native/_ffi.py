@@ -1,6 +1,7 @@
 """What the numba kernels share: intrinsics, process symbols, mjData offsets and cache stamps.
 
-* Intrinsics: ``load_i64`` / ``as_voidptr`` / ``ptr_as_int`` (raw memory and pointers) and
+* Intrinsics: ``load_i64`` / ``as_voidptr`` / ``ptr_as_int`` (raw memory and pointers),
+  ``atomic_add_f64`` (an add that two threads cannot interleave) and
   ``call_*``, which call a libmujoco function through its address (``mj_objectVelocity``,
   ``mj_solveM``, and any ``void f(m, d)`` such as a callback, ``mj_step`` or
   ``mj_factorM``). The addresses are
@@ -32,7 +33,7 @@ from ..hydro_core import data_field_offsets, mujoco_library
 
 __all__ = [
     "numba", "available", "require", "drop_stale_cache", "data_field_offsets", "mujoco_library", "publish",
-    "symbol_address", "jit_same_source", "load_i64", "as_voidptr", "ptr_as_int", "call_objvel",
+    "symbol_address", "jit_same_source", "load_i64", "as_voidptr", "ptr_as_int", "atomic_add_f64", "call_objvel",
     "call_solvem", "call_passive",
 ]
 
@@ -125,6 +126,18 @@ if numba is not None:
 
         def codegen(context, builder, signature, args):
             return builder.ptrtoint(args[0], _I64)
+
+        return sig, codegen
+
+    @intrinsic
+    def atomic_add_f64(typingctx, addr, value):
+        """*(double *) addr += value as one atomic read-modify-write (LLVM ``atomicrmw fadd``, monotonic:
+        no ordering with other memory, only no lost update when threads add at once)."""
+        sig = nbt.void(nbt.int64, nbt.float64)
+
+        def codegen(context, builder, signature, args):
+            builder.atomic_rmw("fadd", builder.inttoptr(args[0], ir.DoubleType().as_pointer()), args[1], "monotonic")
+            return context.get_dummy_value()
 
         return sig, codegen
 

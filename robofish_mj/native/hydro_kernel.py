@@ -31,8 +31,9 @@ Per-model constants (offsets, ids, volumes, fin parameters) live in one record p
 model (:data:`MODEL`, a NumPy structured dtype read by field name) kept alive by
 the :class:`robofish_mj.hydro.Hydro`. The fin read-out is written into
 ``Hydro.last`` (its address is in the table). The kernel computes in its own
-stack-local scratch, so one model may be stepped from several threads at once
-(``mujoco.rollout``); ``last`` then holds whichever thread wrote last.
+scratch, so one model may be stepped from several threads at once (``mujoco.rollout``);
+the read-out then holds whichever thread wrote last (and may mix two threads' entries), while
+the two counters after it are added to atomically, so they count every evaluation.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ if numba is not None:
 
     from ._ffi import (
         as_voidptr,
+        atomic_add_f64,
         call_objvel,
         call_passive,
         call_solvem,
@@ -255,9 +257,10 @@ if numba is not None:
         wrench_to_qfrc_core(W, cdof, p.body_parentid[:nb], p.dof_bodyid[:nv], qfrc)
         for i in range(11):
             out[i] = r[i]
-        out[11] += 1.0
+        counters = out.ctypes.data + 8 * 11  # evaluations, then those the limiter capped: threads share them
+        atomic_add_f64(counters, 1.0)
         if r[10] > 1.0:
-            out[12] += 1.0
+            atomic_add_f64(counters + 8, 1.0)
 
     @numba.njit(cache=True)
     def dispatch(m, d, table_addr, head_addr):
