@@ -1,20 +1,32 @@
 """Batch scaling of ``robofish_mj.openloop.simulate_batch`` (mujoco.rollout with the native hydrodynamics callback):
-the same batch on 1 and on 2 threads, alternately, several rounds, medians and the median ratio.
+the same batch on 1 and on N threads, alternately, several rounds, medians and the median of the rounds' ratios.
 
-The control, in the same rounds: bare MuJoCo (the default fish with no callback, its own fluid step) through
-``mujoco.rollout`` on the same numbers of threads and fish. It is what this machine gives MuJoCo alone; the
-callback's path cannot scale better than the cores it gets, so the two ratios are read side by side.
+Two controls in the same rounds:
 
-``--processes S`` adds the machine's own ceiling, with no threads in it: bare MuJoCo's one-thread rollout in one
-process for S seconds, then in two processes started together, each for S seconds; their combined steps/s over
-the lone one's, alternately, ``--repeats`` rounds.
+* **processes**: the machine's own ceiling for this very work. N processes (the native callback installed, one
+  thread each) take the same fish one at a time from a shared counter, as the rollout's thread pool hands out its
+  jobs, and roll each out; the batch's 1-thread wall time over theirs (from the parent's "go" to the last
+  "done"). Processes share nothing but the machine; where threads and processes agree, the code loses nothing to
+  sharing a process, and what is left below N is the machine's (two busy cores each running slower than one
+  alone, or a fish's length of waiting at the end when one core ran slower).
+* **bare**: bare MuJoCo (the default fish with no callback, its own fluid step) through ``mujoco.rollout`` on the
+  same numbers of threads and fish.
 
-Timed: the rollout alone (``FishRun.trajectory.wall_time_s`` x nbatch: simulate's own timer around
-``rollout.rollout``), not the model compilation or the trajectory reconstruction after it. Fish: the
-default params, forward gait, amplitude scales spread over [0.6, 1.4] (so no two fish are the same run).
+Timed: the rollout call alone (``mujoco.rollout.rollout``, the call simulate_batch times as
+``FishRun.trajectory.wall_time_s``), not the model compilation or the trajectory reconstruction after it, in
+wall time and in the process's CPU time. The two clocks split each ratio into where it goes:
+ratio = (CPU per step on 1 / CPU per step on N) x (cores busy on N / cores busy on 1), with cores busy = CPU time
+/ wall time. Code that serialises (a lock, a thread idle at the end) shows as fewer than N cores busy; a machine
+whose cores slow each other down (shared caches, the host's other tenants, a lower clock with both cores on) shows
+as more CPU time per step. Fish: the default params, forward gait, amplitude scales spread over [0.6, 1.4] (so
+no two fish are the same run).
 
-    .venv/bin/python benchmarks/batch_scaling.py [--fish 8,16] [--duration 1] [--repeats 3] [--threads 1,2]
-        [--processes SECONDS]
+    .venv/bin/python benchmarks/batch_scaling.py [--fish 8,16] [--duration 2] [--repeats 7] [--threads 1,2]
+        [--no-processes]
+
+Columns: steps/s (all fish, the median round), ratio (median of the rounds' 1-thread / N-way wall times), busy
+(cores busy in the N-way run: CPU s / wall s), CPU/step (the N-way run's CPU time over the 1-thread run's, same
+work: 1.00 when running side by side costs the cores nothing).
 """
 
 from __future__ import annotations
@@ -22,6 +34,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import time
 
 import numpy as np
 
@@ -29,83 +42,167 @@ from robofish_mj import openloop
 from robofish_mj.commands.bench import _rollout_rate, _rollout_setup
 
 
-def rollout_wall(nfish: int, duration: float, nthread: int) -> float:
-    runs = openloop.simulate_batch(amplitude_scales=list(np.linspace(0.6, 1.4, nfish)), duration=duration, nthread=nthread)
-    return runs[0].trajectory.wall_time_s * nfish
+def amplitude_scales(nfish: int) -> list:
+    return list(np.linspace(0.6, 1.4, nfish))
 
 
-def bare_wall(setup, nfish: int, nthread: int) -> float:
-    """Wall time of bare MuJoCo's rollout (no callback) of ``nfish`` copies of the forward swim."""
+_CLOCKS: list = []  # (wall s, CPU s) of each rollout call since the last _take()
+
+
+def _timed_rollouts() -> None:
+    """Wrap mujoco.rollout.rollout (module attribute, looked up at each call by simulate_batch and
+    _rollout_rate) so that every call's wall and process CPU time are recorded."""
+    from mujoco import rollout
+
+    inner = rollout.rollout
+
+    def timed(*args, **kwargs):
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            _CLOCKS.append((time.perf_counter() - t0, time.process_time() - c0))
+
+    rollout.rollout = timed
+
+
+def _take() -> tuple:
+    """(wall s, CPU s) of the rollout calls since the last _take()."""
+    wall, cpu = (sum(c) for c in zip(*_CLOCKS))
+    _CLOCKS.clear()
+    return wall, cpu
+
+
+def rollout_clocks(nfish: int, duration: float, nthread: int) -> tuple:
+    """(wall s, CPU s) of simulate_batch's rollout of ``nfish`` fish on ``nthread`` threads."""
+    _CLOCKS.clear()
+    openloop.simulate_batch(amplitude_scales=amplitude_scales(nfish), duration=duration, nthread=nthread)
+    return _take()
+
+
+def bare_clocks(setup, nfish: int, nthread: int) -> tuple:
+    """(wall s, CPU s) of bare MuJoCo's rollout (no callback) of ``nfish`` copies of the forward swim."""
     m, _, state, ctrl = setup
-    return nfish * ctrl.shape[0] / _rollout_rate(m, state, ctrl, nfish=nfish, nthread=nthread, repeats=1)
+    _CLOCKS.clear()
+    _rollout_rate(m, state, ctrl, nfish=nfish, nthread=nthread, repeats=1)
+    return _take()
 
 
-def _bare_process(seconds: float, start, out) -> None:
-    """One process: bare MuJoCo's one-thread rollout, repeated for ``seconds`` after ``start`` is set; steps/s to out."""
-    import time
+def _share(conn, counter, nfish: int, duration: float) -> None:
+    """One ceiling process. Each time the parent sends True it takes fish by the shared ``counter`` (the next
+    unclaimed index, as the rollout's thread pool hands out its jobs) and rolls each out on one thread, as
+    simulate_batch's rollout does them (the same controls, the native callback, outputs allocated), until none
+    is left; then it sends its CPU time."""
+    import mujoco
+    from mujoco import rollout
 
-    m, _, state, ctrl = _rollout_setup(nstep=2000)
-    _rollout_rate(m, state, ctrl[:100], repeats=1)  # warm
-    start.wait()
-    t0, n = time.perf_counter(), 0
-    while time.perf_counter() - t0 < seconds:
-        _rollout_rate(m, state, ctrl, repeats=1)
-        n += ctrl.shape[0]
-    out.put(n / (time.perf_counter() - t0))
+    from robofish_mj import hydro
+
+    m, p, state, _ = _rollout_setup(nstep=1)
+    nstep = round(duration / m.opt.timestep)
+    ctrl = np.stack([openloop.control_rows(m, p, "forward", nstep, amplitude_scale=a) for a in amplitude_scales(nfish)])
+    init = state[None]
+    d = mujoco.MjData(m)
+    with hydro.installed(m, p, native=True):
+        rollout.rollout(m, d, init, ctrl[:1, :10])  # warm: the compiled callback loaded
+        conn.send(None)
+        while conn.recv():
+            c0 = time.process_time()
+            while True:
+                with counter.get_lock():
+                    i = counter.value
+                    counter.value = i + 1
+                if i >= nfish:
+                    break
+                rollout.rollout(m, d, init, ctrl[i:i + 1])
+            conn.send(time.process_time() - c0)
 
 
-def process_ceiling(seconds: float, nproc: int) -> float:
-    """Combined steps/s of ``nproc`` bare-MuJoCo processes run together (each started, warmed, then released)."""
-    import multiprocessing as mp
+class Ceiling:
+    """``nproc`` processes sharing ``nfish`` fish, kept alive for the rounds (``clocks()`` times one go of all)."""
 
-    ctx = mp.get_context("spawn")
-    start, out = ctx.Event(), ctx.Queue()
-    procs = [ctx.Process(target=_bare_process, args=(seconds, start, out)) for _ in range(nproc)]
-    for pr in procs:
-        pr.start()
-    start.set()
-    rates = [out.get() for _ in procs]
-    for pr in procs:
-        pr.join()
-    return sum(rates)
+    def __init__(self, nfish: int, duration: float, nproc: int):
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        self.counter = ctx.Value("l", 0)
+        self.pipes, self.procs = [], []
+        for _ in range(nproc):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_share, args=(child, self.counter, nfish, duration))
+            proc.start()
+            self.pipes.append(parent)
+            self.procs.append(proc)
+        for pipe in self.pipes:
+            pipe.recv()  # ready
+
+    def clocks(self) -> tuple:
+        """(wall s from "go" to the last "done", the processes' rollout CPU s summed)."""
+        self.counter.value = 0
+        t0 = time.perf_counter()
+        for pipe in self.pipes:
+            pipe.send(True)
+        cpu = sum(pipe.recv() for pipe in self.pipes)
+        return time.perf_counter() - t0, cpu
+
+    def close(self) -> None:
+        for pipe in self.pipes:
+            pipe.send(False)
+        for proc in self.procs:
+            proc.join()
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fish", default="8,16", help="batch sizes, comma-separated")
-    ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds per fish")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--threads", default="1,2")
-    ap.add_argument("--processes", type=float, default=0.0, metavar="SECONDS",
-                    help="also measure 1 against 2 bare-MuJoCo processes, SECONDS each (0: skip)")
+    ap.add_argument("--duration", type=float, default=2.0, help="simulated seconds per fish (at most 10: one rollout call)")
+    ap.add_argument("--repeats", type=int, default=7, help="rounds (each: every run once, in turn)")
+    ap.add_argument("--threads", default="1,2", help="thread counts: the first is the reference, the last the one timed against it")
+    ap.add_argument("--no-processes", action="store_true", help="skip the ceiling (N processes sharing the fish)")
     a = ap.parse_args()
     threads = [int(x) for x in a.threads.split(",")]
-    rollout_wall(2, 0.01, threads[-1])  # warm: models, numba cache
+    if not 0 < a.duration <= openloop.CHUNK_STEPS * 1e-3:
+        ap.error(f"--duration must be in (0, {openloop.CHUNK_STEPS * 1e-3:g}] s (one rollout call per batch), got {a.duration:g}")
+    if a.repeats < 1 or len(threads) < 2 or min(threads) < 1:
+        ap.error("--repeats must be >= 1 and --threads at least two counts >= 1, e.g. 1,2")
+    n = threads[-1]
+    _timed_rollouts()
+    rollout_clocks(2, 0.01, n)  # warm: models, numba cache
     setup = _rollout_setup(nstep=round(a.duration / 1e-3))
-    load0 = os.getloadavg()[0]
-    print(f"openloop.simulate_batch rollout, {a.duration:g} s per fish at 1 ms, median of {a.repeats} alternating rounds; "
-          f"control: bare MuJoCo's rollout in the same rounds; {os.cpu_count()} cores, load average {load0:.1f} at start")
-    print(f"{'fish':>5s} {'run':>8s} " + " ".join(f"{f'{n} thr steps/s':>16s}" for n in threads)
-          + f" {'ratio':>7s} {'rounds':>30s}")
+    print(f"openloop.simulate_batch rollout, {a.duration:g} s per fish at 1 ms, {a.repeats} rounds, medians; "
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
+    print(f"{'fish':>5s} {'run':>21s} " + " ".join(f"{f'{k} steps/s':>12s}" for k in threads)
+          + f" {'ratio':>6s} {'busy':>5s} {'CPU/step':>8s}  ratio in each round")
     for nfish in [int(x) for x in a.fish.split(",")]:
-        walls = {(kind, n): [] for kind in ("fish", "bare") for n in threads}
-        for _ in range(a.repeats):
-            for n in threads:
-                walls["fish", n].append(rollout_wall(nfish, a.duration, n))
-                walls["bare", n].append(bare_wall(setup, nfish, n))
+        ceiling = None if a.no_processes else Ceiling(nfish, a.duration, n)
+        clocks: dict = {}
+        try:
+            for _ in range(a.repeats):
+                for k in threads:
+                    clocks.setdefault(("callback", k), []).append(rollout_clocks(nfish, a.duration, k))
+                if ceiling is not None:
+                    clocks.setdefault(("processes", n), []).append(ceiling.clocks())
+                for k in threads:
+                    clocks.setdefault(("bare", k), []).append(bare_clocks(setup, nfish, k))
+        finally:
+            if ceiling is not None:
+                ceiling.close()
         steps = nfish * round(a.duration / 1e-3)
-        for kind, label in (("fish", "callback"), ("bare", "bare")):
-            rates = {n: steps / statistics.median(walls[kind, n]) for n in threads}
-            ratios = [w1 / w2 for w1, w2 in zip(walls[kind, threads[0]], walls[kind, threads[-1]])]
-            print(f"{nfish:5d} {label:>8s} " + " ".join(f"{rates[n]:16.0f}" for n in threads)
-                  + f" {statistics.median(ratios):7.2f} {' '.join(f'{r:.2f}' for r in ratios):>30s}")
-    if a.processes > 0:
-        n = threads[-1]
-        rounds = [(process_ceiling(a.processes, 1), process_ceiling(a.processes, n)) for _ in range(a.repeats)]
-        ratios = [many / one for one, many in rounds]
-        print(f"machine ceiling, bare MuJoCo in 1 against {n} processes ({a.processes:g} s each): "
-              f"{statistics.median([o for o, _ in rounds]):.0f} against {statistics.median([x for _, x in rounds]):.0f} "
-              f"steps/s, ratio {statistics.median(ratios):.2f} (rounds {' '.join(f'{r:.2f}' for r in ratios)})")
+        rows = [("callback", "callback, threads", "callback"), ("bare", "bare MuJoCo, threads", "bare")]
+        if ceiling is not None:
+            rows.insert(1, ("processes", f"callback, {n} processes", "callback"))
+        for kind, label, ref in rows:
+            one, many = clocks[ref, threads[0]], clocks[kind, n]
+            rates = {k: steps / statistics.median(w for w, _ in clocks[kind, k]) for k in threads if (kind, k) in clocks}
+            ratios = [w1 / wn for (w1, _), (wn, _) in zip(one, many)]
+            busy = statistics.median(c / w for w, c in many)  # cores busy on average over the N-way run
+            inflation = statistics.median(cn / c1 for (_, c1), (_, cn) in zip(one, many))  # CPU per step, N against 1
+            print(f"{nfish:5d} {label:>21s} " + " ".join(f"{rates[k]:12.0f}" if k in rates else f"{'':>12s}" for k in threads)
+                  + f" {statistics.median(ratios):6.2f} {busy:5.2f} {inflation:8.2f}  {' '.join(f'{r:.2f}' for r in ratios)}")
+        if ceiling is not None:
+            eff = [wp / wt for (wp, _), (wt, _) in zip(clocks["processes", n], clocks["callback", n])]
+            print(f"{nfish:5d} {f'{n} threads / {n} processes':>21s} {'':>{13 * len(threads) - 1}s} {statistics.median(eff):6.2f} "
+                  f"{'':>5s} {'':>8s}  " + " ".join(f"{r:.2f}" for r in eff))
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 

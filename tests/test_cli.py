@@ -163,6 +163,18 @@ def test_bench_env_rate_compares_the_env_with_its_own_physics():
     assert all(v > 0.0 for v in e["ratio"].values())
 
 
+def test_bench_batch_reports_its_rates_ratio_and_busy_cores():
+    """robofish bench's batch entry: the best-of-each speedup is its two rates' ratio, and the two threads'
+    CPU time over their wall time is at most two cores. Consistency only: speeds are measured in benchmarks/."""
+    from robofish_mj.commands import bench
+
+    b = bench.batch_scaling(nfish=4, nthread=2, nstep=200, repeats=3)
+    assert (b["nfish"], b["threads"]) == (4, 2)
+    assert b["speedup"] == pytest.approx(b["steps_per_s_n"] / b["steps_per_s_1"])
+    assert 0.0 < b["cores_busy"] <= 2.0 * 1.05  # CPU time over wall time, two threads
+    assert b["cpu_per_step"] > 0.0 and b["speedup_median"] > 0.0
+
+
 # --- step and track ---------------------------------------------------------------
 
 def _write_csv(path, t, xyz):

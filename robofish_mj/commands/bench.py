@@ -19,7 +19,7 @@ step_rate {bare, python, native} (steps/s), ratio {python, native} (to bare),
 native_compile_s, realtime {mode, sim_s, wall_s, setup_s, factor, factors, factor_with_setup,
 bare_factor, x_bare, x_bare_median (median of each run's ratio to the bare run next to it), physics_factor,
 overhead}, batch {nfish, threads, steps_per_s_1, steps_per_s_n,
-speedup}, env {task, sim_s, n_sub, env_steps_per_s, physics_steps_per_s {loop, block}, ratio {loop,
+speedup (best of each), speedup_median (of the rounds' ratios), cores_busy, cpu_per_step (see :func:`batch_scaling`)}, env {task, sim_s, n_sub, env_steps_per_s, physics_steps_per_s {loop, block}, ratio {loop,
 block, turns} (wall clock), ratio_cpu {loop, block, turns} (CPU clock)}, render {ms_per_frame} or {skipped: reason}.
 """
 
@@ -68,20 +68,23 @@ def _rollout_setup(params=None, nstep: int = 5000):
     return m, p, state, ctrl
 
 
-def _rollout_rate(m, state, ctrl, *, nfish: int = 1, nthread: int = 1, repeats: int = 3) -> float:
-    """Best steps/s (all fish together) of ``repeats`` rollouts."""
+def _rollout_clocks(m, state, ctrl, *, nfish: int = 1, nthread: int = 1) -> tuple:
+    """(wall s, process CPU s) of one rollout of ``nfish`` copies of ``ctrl`` from ``state`` on ``nthread`` threads."""
     import mujoco
     from mujoco import rollout
 
     datas = [mujoco.MjData(m) for _ in range(nthread)]
     init = np.tile(state, (nfish, 1))
     ctl = np.tile(ctrl[None], (nfish, 1, 1))
-    best = 0.0
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        rollout.rollout([m] * nfish, datas if nthread > 1 else datas[0], init, ctl)
-        best = max(best, nfish * ctrl.shape[0] / (time.perf_counter() - t0))
-    return best
+    t0, c0 = time.perf_counter(), time.process_time()
+    rollout.rollout([m] * nfish, datas if nthread > 1 else datas[0], init, ctl)
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def _rollout_rate(m, state, ctrl, *, nfish: int = 1, nthread: int = 1, repeats: int = 3) -> float:
+    """Best steps/s (all fish together) of ``repeats`` rollouts."""
+    return max(nfish * ctrl.shape[0] / _rollout_clocks(m, state, ctrl, nfish=nfish, nthread=nthread)[0]
+               for _ in range(repeats))
 
 
 def step_rates(*, nstep: int = 5000, repeats: int = 3, python: bool = True) -> dict:
@@ -114,18 +117,31 @@ def step_rates(*, nstep: int = 5000, repeats: int = 3, python: bool = True) -> d
 
 def batch_scaling(*, nfish: int | None = None, nthread: int | None = None, nstep: int = 2000,
                   repeats: int = 3) -> dict:
-    """Rollout throughput (steps/s, all fish) with the native callback on 1 and N threads (best of ``repeats``)."""
+    """Rollout throughput (steps/s, all fish) with the native callback on 1 and N threads, alternated
+    ``repeats`` rounds: the best of each, the median of the rounds' ratios, and where the ratio goes.
+
+    ``cores_busy``: the N-thread runs' CPU time over their wall time (N when no thread waits; the median
+    round); ``cpu_per_step``: the N-thread run's CPU time over the 1-thread run's for the same work (1 when
+    cores running side by side cost each other nothing). In one round, ratio = cores_busy / cpu_per_step x the
+    1-thread run's wall over CPU time (1 when its thread never waits).
+    """
     from .. import hydro, native
 
     n = nthread or os.cpu_count() or 1
     nf = nfish or 4 * n
     m, p, state, ctrl = _rollout_setup(nstep=nstep)
-    one = many = 0.0
+    rounds = []
     with hydro.installed(m, p, native=native.available()):
-        for _ in range(repeats):  # interleaved, best of each: the machine's speed drifts between runs
-            one = max(one, _rollout_rate(m, state, ctrl, nfish=nf, nthread=1, repeats=1))
-            many = max(many, _rollout_rate(m, state, ctrl, nfish=nf, nthread=n, repeats=1))
-    return {"nfish": nf, "threads": n, "steps_per_s_1": one, "steps_per_s_n": many, "speedup": many / one}
+        for _ in range(repeats):  # interleaved: the machine's speed drifts between runs
+            rounds.append((_rollout_clocks(m, state, ctrl, nfish=nf, nthread=1),
+                           _rollout_clocks(m, state, ctrl, nfish=nf, nthread=n)))
+    steps = nf * nstep
+    one = max(steps / w for (w, _), _ in rounds)
+    many = max(steps / w for _, (w, _) in rounds)
+    return {"nfish": nf, "threads": n, "steps_per_s_1": one, "steps_per_s_n": many, "speedup": many / one,
+            "speedup_median": float(np.median([w1 / wn for (w1, _), (wn, _) in rounds])),
+            "cores_busy": float(np.median([cn / wn for _, (wn, cn) in rounds])),
+            "cpu_per_step": float(np.median([cn / c1 for (_, c1), (_, cn) in rounds]))}
 
 
 def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
@@ -430,7 +446,9 @@ def run(args: argparse.Namespace) -> int:
               f"(the closed loop's control: {100 * rt['overhead']:+.0f} % on top)")
     b = res["batch"]
     print(f"batch of {b['nfish']} fish: {b['steps_per_s_1']:.0f} steps/s on 1 thread, "
-          f"{b['steps_per_s_n']:.0f} on {b['threads']} ({b['speedup']:.2f}x)")
+          f"{b['steps_per_s_n']:.0f} on {b['threads']} ({b['speedup']:.2f}x best of each; median of the rounds' "
+          f"ratios {b['speedup_median']:.2f}x: {b['cores_busy']:.2f} cores busy, each step {b['cpu_per_step']:.2f}x "
+          f"the CPU time it takes alone)")
     e = res["env"]
     how = {"loop": "per step in Python", "block": "in native blocks", "turns": "in native blocks, timed in turns"}
     physics = ", ".join(f"{e['ratio'][k]:.2f}x ({e['ratio_cpu'][k]:.2f}x by the CPU clock) its physics stepped "
