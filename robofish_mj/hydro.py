@@ -297,7 +297,8 @@ class Hydro:
     for one compiled robofish model.
 
     Use through :func:`installed`. ``last`` holds the fin-force read-out of the
-    latest evaluation: see :func:`fin_forces_core` for its layout.
+    latest evaluation (see :func:`fin_forces_core` for its layout; when rollout threads step the
+    model at once, whichever thread wrote last), then the limiter's two counters.
 
     Args:
         model: mujoco.MjModel from ``robofish_mj.model.load``.
@@ -500,7 +501,8 @@ class Hydro:
     def limiter_active_fraction(self) -> float:
         """Fraction of callback evaluations since :meth:`reset_limiter_count` in which the fin-force
         stability limiter capped a force (0 = never; NaN before any evaluation). Counted per
-        evaluation (RK4: per stage); threads of a rollout share the counters."""
+        evaluation (RK4: per stage); threads of a rollout share the counters (the native callback adds
+        to them atomically, so every thread's evaluations are counted)."""
         n = self.last[11]
         return float(self.last[12] / n) if n > 0 else math.nan
 
