@@ -342,7 +342,7 @@ def test_compiled_loop_refuses_outputs_beyond_the_gait_ranges():
 def test_counters_exact_when_threads_share_a_model():
     """Two rollout threads stepping fish of one model: every callback evaluation is counted, and so is
     every one the fin-force limiter capped, the same as on one thread (the counters are added to
-    atomically; a plain += from two threads loses some: ~3 in 10^4 here before). Without added mass and
+    atomically; a plain += from two threads lost 3-55 in 10^4 here before). Without added mass and
     under random controls the limiter acts."""
     from mujoco import rollout
 
