@@ -164,8 +164,9 @@ def test_bench_env_rate_compares_the_env_with_its_own_physics():
 
 
 def test_bench_batch_reports_its_rates_ratio_and_busy_cores():
-    """robofish bench's batch entry: the best-of-each speedup is its two rates' ratio, and the two threads'
-    CPU time over their wall time is at most two cores. Consistency only: speeds are measured in benchmarks/."""
+    """robofish bench's batch entry, the callback's and bare MuJoCo's: the best-of-each speedup is the two rates'
+    ratio, the two threads' CPU time over their wall time is at most two cores, and the ratios to bare are the
+    rates'. Consistency only: speeds are measured in benchmarks/."""
     from robofish_mj.commands import bench
 
     b = bench.batch_scaling(nfish=4, nthread=2, nstep=200, repeats=3)
@@ -173,6 +174,10 @@ def test_bench_batch_reports_its_rates_ratio_and_busy_cores():
     assert b["speedup"] == pytest.approx(b["steps_per_s_n"] / b["steps_per_s_1"])
     assert 0.0 < b["cores_busy"] <= 2.0 * 1.05  # CPU time over wall time, two threads
     assert b["cpu_per_step"] > 0.0 and b["speedup_median"] > 0.0
+    assert b["bare"]["speedup"] == pytest.approx(b["bare"]["steps_per_s_n"] / b["bare"]["steps_per_s_1"])
+    assert 0.0 < b["bare"]["cores_busy"] <= 2.0 * 1.05
+    assert b["x_bare_1"] == pytest.approx(b["steps_per_s_1"] / b["bare"]["steps_per_s_1"])
+    assert b["x_bare_n"] == pytest.approx(b["steps_per_s_n"] / b["bare"]["steps_per_s_n"])
 
 
 # --- step and track ---------------------------------------------------------------

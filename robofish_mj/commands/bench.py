@@ -19,7 +19,8 @@ step_rate {bare, python, native} (steps/s), ratio {python, native} (to bare),
 native_compile_s, realtime {mode, sim_s, wall_s, setup_s, factor, factors, factor_with_setup,
 bare_factor, x_bare, x_bare_median (median of each run's ratio to the bare run next to it), physics_factor,
 overhead}, batch {nfish, threads, steps_per_s_1, steps_per_s_n,
-speedup (best of each), speedup_median (of the rounds' ratios), cores_busy, cpu_per_step (see :func:`batch_scaling`)}, env {task, sim_s, n_sub, env_steps_per_s, physics_steps_per_s {loop, block}, ratio {loop,
+speedup (best of each), speedup_median (of the rounds' ratios), cores_busy, cpu_per_step, bare {the same five for
+bare MuJoCo}, x_bare_1, x_bare_n (see :func:`batch_scaling`)}, env {task, sim_s, n_sub, env_steps_per_s, physics_steps_per_s {loop, block}, ratio {loop,
 block, turns} (wall clock), ratio_cpu {loop, block, turns} (CPU clock)}, render {ms_per_frame} or {skipped: reason}.
 """
 
@@ -115,33 +116,45 @@ def step_rates(*, nstep: int = 5000, repeats: int = 3, python: bool = True) -> d
     return out
 
 
+def _scaling(rounds: list, steps: int) -> dict:
+    """Rates and ratios of alternated (1-thread, N-thread) rounds of (wall s, CPU s) doing ``steps`` steps each."""
+    one = max(steps / w for (w, _), _ in rounds)
+    many = max(steps / w for _, (w, _) in rounds)
+    return {"steps_per_s_1": one, "steps_per_s_n": many, "speedup": many / one,
+            "speedup_median": float(np.median([w1 / wn for (w1, _), (wn, _) in rounds])),
+            "cores_busy": float(np.median([cn / wn for _, (wn, cn) in rounds])),
+            "cpu_per_step": float(np.median([cn / c1 for (_, c1), (_, cn) in rounds]))}
+
+
 def batch_scaling(*, nfish: int | None = None, nthread: int | None = None, nstep: int = 2000,
                   repeats: int = 3) -> dict:
     """Rollout throughput (steps/s, all fish) with the native callback on 1 and N threads, alternated
-    ``repeats`` rounds: the best of each, the median of the rounds' ratios, and where the ratio goes.
+    ``repeats`` rounds with bare MuJoCo's (the default fish, no callback) on the same threads and fish: the
+    best of each, the median of the rounds' ratios, and where the ratio goes.
 
     ``cores_busy``: the N-thread runs' CPU time over their wall time (N when no thread waits; the median
     round); ``cpu_per_step``: the N-thread run's CPU time over the 1-thread run's for the same work (1 when
     cores running side by side cost each other nothing). In one round, ratio = cores_busy / cpu_per_step x the
-    1-thread run's wall over CPU time (1 when its thread never waits).
+    1-thread run's wall over CPU time (1 when its thread never waits). ``bare`` holds the same for bare
+    MuJoCo; ``x_bare_1`` / ``x_bare_n``: the callback batch's best steps/s over bare MuJoCo's, on 1 / N threads.
     """
     from .. import hydro, native
+    from .. import model as fishmodel
 
     n = nthread or os.cpu_count() or 1
     nf = nfish or 4 * n
     m, p, state, ctrl = _rollout_setup(nstep=nstep)
-    rounds = []
+    bare = fishmodel.load(p)  # its own model, MuJoCo's fluid step: the callback is installed on m only
+    rounds, bare_rounds = [], []
     with hydro.installed(m, p, native=native.available()):
         for _ in range(repeats):  # interleaved: the machine's speed drifts between runs
-            rounds.append((_rollout_clocks(m, state, ctrl, nfish=nf, nthread=1),
-                           _rollout_clocks(m, state, ctrl, nfish=nf, nthread=n)))
-    steps = nf * nstep
-    one = max(steps / w for (w, _), _ in rounds)
-    many = max(steps / w for _, (w, _) in rounds)
-    return {"nfish": nf, "threads": n, "steps_per_s_1": one, "steps_per_s_n": many, "speedup": many / one,
-            "speedup_median": float(np.median([w1 / wn for (w1, _), (wn, _) in rounds])),
-            "cores_busy": float(np.median([cn / wn for _, (wn, cn) in rounds])),
-            "cpu_per_step": float(np.median([cn / c1 for (_, c1), (_, cn) in rounds]))}
+            for model, into in ((m, rounds), (bare, bare_rounds)):
+                into.append((_rollout_clocks(model, state, ctrl, nfish=nf, nthread=1),
+                             _rollout_clocks(model, state, ctrl, nfish=nf, nthread=n)))
+    out = {"nfish": nf, "threads": n, **_scaling(rounds, nf * nstep), "bare": _scaling(bare_rounds, nf * nstep)}
+    out["x_bare_1"] = out["steps_per_s_1"] / out["bare"]["steps_per_s_1"]
+    out["x_bare_n"] = out["steps_per_s_n"] / out["bare"]["steps_per_s_n"]
+    return out
 
 
 def realtime(duration: float = 64.0, repeats: int = 3) -> dict:
@@ -445,10 +458,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"  physics alone at P2's speed: {rt['physics_factor']:.1f}x real time "
               f"(the closed loop's control: {100 * rt['overhead']:+.0f} % on top)")
     b = res["batch"]
-    print(f"batch of {b['nfish']} fish: {b['steps_per_s_1']:.0f} steps/s on 1 thread, "
-          f"{b['steps_per_s_n']:.0f} on {b['threads']} ({b['speedup']:.2f}x best of each; median of the rounds' "
-          f"ratios {b['speedup_median']:.2f}x: {b['cores_busy']:.2f} cores busy, each step {b['cpu_per_step']:.2f}x "
-          f"the CPU time it takes alone)")
+    for label, r in ((f"batch of {b['nfish']} fish", b), ("  bare MuJoCo, the same rounds", b["bare"])):
+        print(f"{label}: {r['steps_per_s_1']:.0f} steps/s on 1 thread, {r['steps_per_s_n']:.0f} on {b['threads']} "
+              f"({r['speedup']:.2f}x best of each; median of the rounds' ratios {r['speedup_median']:.2f}x: "
+              f"{r['cores_busy']:.2f} cores busy, each step {r['cpu_per_step']:.2f}x the CPU time it takes alone)")
+    print(f"  the batch at {b['x_bare_1']:.2f}x bare MuJoCo's steps/s on 1 thread, {b['x_bare_n']:.2f}x on {b['threads']}")
     e = res["env"]
     how = {"loop": "per step in Python", "block": "in native blocks", "turns": "in native blocks, timed in turns"}
     physics = ", ".join(f"{e['ratio'][k]:.2f}x ({e['ratio_cpu'][k]:.2f}x by the CPU clock) its physics stepped "
