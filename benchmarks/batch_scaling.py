@@ -40,19 +40,19 @@ import time
 import numpy as np
 
 from robofish_mj import openloop
-from robofish_mj.commands.bench import _rollout_clocks, _rollout_setup
+from robofish_mj.commands.bench import _rollout_clocks, _rollout_setup, _scaling
 
 
 def amplitude_scales(nfish: int) -> list:
     return list(np.linspace(0.6, 1.4, nfish))
 
 
-_CLOCKS: list = []  # (wall s, CPU s) of each rollout call since the last _take()
+_CLOCKS: list = []  # (wall s, CPU s) of each rollout call since it was last cleared
 
 
 def _timed_rollouts() -> None:
-    """Wrap mujoco.rollout.rollout (module attribute, looked up at each call by simulate_batch and
-    _rollout_rate) so that every call's wall and process CPU time are recorded."""
+    """Wrap mujoco.rollout.rollout (a module attribute, looked up at each call by simulate_batch) so that
+    every call's wall and process CPU time are recorded in _CLOCKS."""
     from mujoco import rollout
 
     inner = rollout.rollout
@@ -67,18 +67,11 @@ def _timed_rollouts() -> None:
     rollout.rollout = timed
 
 
-def _take() -> tuple:
-    """(wall s, CPU s) of the rollout calls since the last _take()."""
-    wall, cpu = (sum(c) for c in zip(*_CLOCKS))
-    _CLOCKS.clear()
-    return wall, cpu
-
-
 def rollout_clocks(nfish: int, duration: float, nthread: int) -> tuple:
-    """(wall s, CPU s) of simulate_batch's rollout of ``nfish`` fish on ``nthread`` threads."""
+    """(wall s, CPU s) of simulate_batch's rollout calls for ``nfish`` fish on ``nthread`` threads."""
     _CLOCKS.clear()
     openloop.simulate_batch(amplitude_scales=amplitude_scales(nfish), duration=duration, nthread=nthread)
-    return _take()
+    return tuple(sum(c) for c in zip(*_CLOCKS))
 
 
 def bare_clocks(setup, nfish: int, nthread: int) -> tuple:
@@ -231,12 +224,11 @@ def main() -> None:
             rows.insert(1, ("processes", "callback, processes"))
         for kind, label in rows:
             one, many = clocks[kind, threads[0]], clocks[kind, n]
-            ratios = [w1 / wn for (w1, _), (wn, _) in zip(one, many)]
+            sc = _scaling(list(zip(one, many)), steps)  # robofish bench's medians of the rounds
             print(f"{nfish:5d} {label:>{w}s} {steps / statistics.median(x for x, _ in one):13.0f} "
-                  f"{steps / statistics.median(x for x, _ in many):13.0f} {statistics.median(ratios):6.2f} "
-                  f"{statistics.median(c / x for x, c in one):6.2f} {statistics.median(c / x for x, c in many):6.2f} "
-                  f"{statistics.median(cn / c1 for (_, c1), (_, cn) in zip(one, many)):8.2f}  "
-                  + " ".join(f"{r:.2f}" for r in ratios))
+                  f"{steps / statistics.median(x for x, _ in many):13.0f} {sc['speedup_median']:6.2f} "
+                  f"{statistics.median(c / x for x, c in one):6.2f} {sc['cores_busy']:6.2f} {sc['cpu_per_step']:8.2f}  "
+                  + " ".join(f"{w1 / wn:.2f}" for (w1, _), (wn, _) in zip(one, many)))
         if ceiling is not None:
             eff = [wp / wt for (wp, _), (wt, _) in zip(clocks["processes", n], clocks["callback", n])]
             print(f"{nfish:5d} {f'{n} threads / {n} processes':>{w}s} {'':>27s} {statistics.median(eff):6.2f} "
