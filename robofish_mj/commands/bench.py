@@ -144,13 +144,14 @@ def batch_scaling(*, nfish: int | None = None, nthread: int | None = None, nstep
     n = nthread or os.cpu_count() or 1
     nf = nfish or 4 * n
     m, p, state, ctrl = _rollout_setup(nstep=nstep)
-    bare = fishmodel.load(p)  # its own model, MuJoCo's fluid step: the callback is installed on m only
+    bare = fishmodel.load(p)  # its own model: MuJoCo's fluid step, and no callback installed while it runs
     rounds, bare_rounds = [], []
-    with hydro.installed(m, p, native=native.available()):
-        for _ in range(repeats):  # interleaved: the machine's speed drifts between runs
-            for model, into in ((m, rounds), (bare, bare_rounds)):
-                into.append((_rollout_clocks(model, state, ctrl, nfish=nf, nthread=1),
-                             _rollout_clocks(model, state, ctrl, nfish=nf, nthread=n)))
+    for _ in range(repeats):  # interleaved: the machine's speed drifts between runs
+        with hydro.installed(m, p, native=native.available()):
+            rounds.append((_rollout_clocks(m, state, ctrl, nfish=nf, nthread=1),
+                           _rollout_clocks(m, state, ctrl, nfish=nf, nthread=n)))
+        bare_rounds.append((_rollout_clocks(bare, state, ctrl, nfish=nf, nthread=1),
+                            _rollout_clocks(bare, state, ctrl, nfish=nf, nthread=n)))
     out = {"nfish": nf, "threads": n, **_scaling(rounds, nf * nstep), "bare": _scaling(bare_rounds, nf * nstep)}
     out["x_bare_1"] = out["steps_per_s_1"] / out["bare"]["steps_per_s_1"]
     out["x_bare_n"] = out["steps_per_s_n"] / out["bare"]["steps_per_s_n"]
